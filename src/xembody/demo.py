@@ -40,7 +40,7 @@ class DemoPlan:
     image_size: int = 64
 
 
-FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=3000,
+FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=2000,
                 batch_size=64, eval_episodes=20, nav_eval_episodes=10)
 QUICK = DemoPlan(reach_episodes=24, nav_trajectories=8, car_clips=0, train_steps=30,
                  batch_size=16, eval_episodes=2, nav_eval_episodes=2)

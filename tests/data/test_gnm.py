@@ -59,8 +59,10 @@ def test_episodes_match_what_gnm_reads(episodes):
         assert first.astype(np.float64).mean() == pytest.approx(exp["first_image_mean_255"],
                                                                  abs=JPEG_MEAN_TOL)
         assert frames[-1].shape == (h, w, 3)
-        # frames are ordered numerically (10.jpg after 9.jpg, not after 1.jpg)
-        assert [p.name for p in frames._paths[9:11]] == ["9.jpg", "10.jpg"]
+        # frame t is t.jpg, numerically (10.jpg after 9.jpg, not after 1.jpg)
+        from PIL import Image
+        with Image.open(GNM / "go_stanford" / name / "10.jpg") as img:
+            assert np.array_equal(frames[10], np.asarray(img.convert("RGB")))
 
 
 def test_features(reader):

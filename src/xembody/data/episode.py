@@ -81,17 +81,23 @@ class EncodedFrames(Frames):
 
 
 class FileFrames(Frames):
-    """Frames stored as one image file per step (GNM's ``0.jpg .. T-1.jpg``)."""
+    """Frames stored as one image file per step: ``directory / name.format(t)`` for t < T.
 
-    def __init__(self, paths: Sequence[Path], where: str):
-        self._paths = list(paths)
+    GNM's ``0.jpg .. T-1.jpg`` is ``name="{}.jpg"``. Paths are built on access: a reader that
+    re-reads an episode per sample should not pay for T path objects it does not use.
+    """
+
+    def __init__(self, directory: Path, length: int, where: str, name: str = "{}.jpg"):
+        self._directory = directory
+        self._length = length
+        self._name = name
         self.where = where
 
     def __len__(self) -> int:
-        return len(self._paths)
+        return self._length
 
     def decode(self, t: int) -> np.ndarray:
-        path = self._paths[t]
+        path = self._directory / self._name.format(t)
         try:
             data = path.read_bytes()
         except OSError as exc:

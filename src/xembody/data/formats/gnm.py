@@ -94,8 +94,8 @@ def load_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     return position, yaw
 
 
-def list_frames(traj_dir: Path, length: int) -> list[Path]:
-    """The paths ``0.jpg .. T-1.jpg`` of a trajectory; DataError naming the missing indices."""
+def check_frames(traj_dir: Path, length: int) -> None:
+    """Check that ``traj_dir`` holds exactly ``0.jpg .. T-1.jpg``; DataError naming the gaps."""
     numbers = set()
     for entry in os.scandir(traj_dir):
         number = _frame_number(entry.name)
@@ -113,7 +113,6 @@ def list_frames(traj_dir: Path, length: int) -> list[Path]:
             f"{traj_dir}: expected {length} JPEGs 0.jpg..{length - 1}.jpg (T from {PICKLE_NAME}), "
             f"found {len(numbers)}: {'; '.join(detail)}"
         )
-    return [traj_dir / f"{t}.jpg" for t in range(length)]
 
 
 class GnmReader(DatasetReader):
@@ -191,7 +190,7 @@ class GnmReader(DatasetReader):
                 f"{listed_at}: trajectory '{name}' is listed but {traj_dir} does not exist"
             )
         position, _ = load_traj_data(traj_dir)
-        list_frames(traj_dir, len(position))
+        check_frames(traj_dir, len(position))
         return len(position)
 
     def splits(self) -> dict[str, list[EpisodeRef]]:
@@ -216,14 +215,14 @@ class GnmReader(DatasetReader):
     def read(self, ref: EpisodeRef) -> Episode:
         (name,) = ref.locator
         traj_dir = self.path / name
+        # splits() checked the frame files once; a file gone since then fails on decode, by name
         position, yaw = load_traj_data(traj_dir)
-        frames = list_frames(traj_dir, len(position))
         return Episode(
             episode_id=name,
             split=ref.split,
             length=len(position),
             steps={"position": position, "yaw": yaw},
-            images={"image": FileFrames(frames, f"{traj_dir} key 'image'")},
+            images={"image": FileFrames(traj_dir, len(position), f"{traj_dir} key 'image'")},
             source=str(traj_dir),
         )
 
