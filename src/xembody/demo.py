@@ -3,8 +3,12 @@
 1. **Record** a small cross-embodiment mixture in the simulator, through the real formats: the
    WidowX arm's two-object reaching as RLDS (TFDS layout) and the LoCoBot base driving indoor
    scenes in the GNM layout (plus, in the full demo, the car as BDD100K video + GPS).
-2. **Train** ``cpu-small`` on the 50/50 manipulation/navigation mixture (the paper's rule),
-   with a progress bar; checkpoints, TensorBoard logs and the configs used land in the run.
+2. **Train** ``cpu-small`` on the mixture, with a progress bar; checkpoints, TensorBoard logs
+   and the configs used land in the run. The paper balances manipulation and navigation 50/50
+   (``configs/mixtures/paper.yaml``); the demo gives manipulation 0.75 because its 20 CPU
+   minutes are too few for both at half the batch each: measured on this machine, 50/50 gave
+   two-object reaching 10% [3-30] and the held-out hallway 0% after 2,000 steps, while reaching
+   alone reached 93% [79-98] in the same steps (docs/eval.md).
 3. **Evaluate** in closed loop on held-out seeds and scenes: two-object reaching (wrist camera,
    goal image) and LoCoBot navigation by a recorded map in the held-out hallway, next to the
    expert and random references of the same harness.
@@ -36,12 +40,13 @@ class DemoPlan:
     batch_size: int
     eval_episodes: int
     nav_eval_episodes: int
+    manipulation_share: float = 0.75
     workers: int = 2
     image_size: int = 64
 
 
 FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=2000,
-                batch_size=64, eval_episodes=20, nav_eval_episodes=10)
+                batch_size=64, eval_episodes=20, nav_eval_episodes=8)
 QUICK = DemoPlan(reach_episodes=24, nav_trajectories=8, car_clips=0, train_steps=30,
                  batch_size=16, eval_episodes=2, nav_eval_episodes=2)
 
@@ -79,7 +84,9 @@ def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
     configs = out / "configs"
     configs.mkdir(parents=True, exist_ok=True)
     mixture = {"data_root": str((out / "data").resolve()),
-               "balance": {"manipulation": 0.5, "navigation": 0.5}, "datasets": datasets}
+               "balance": {"manipulation": plan.manipulation_share,
+                           "navigation": 1.0 - plan.manipulation_share},
+               "datasets": datasets}
     (configs / "mixture.yaml").write_text(yaml.safe_dump(mixture, sort_keys=False))
     train = {
         "data": {"mixture": "mixture.yaml", "num_workers": 1,
@@ -191,6 +198,9 @@ def _write_report(out: Path, s: dict, table: str, curves: str | None) -> None:
              f"Recording {t['record_s'] / 60:.1f} min, training {t['train_s'] / 60:.1f} min, "
              f"evaluation {t['eval_s'] / 60:.1f} min. Checkpoint: `{s['checkpoint']}`.", "",
              "## Data (recorded in the simulator, read back through the real formats)", "",
+             f"Domain shares: manipulation {s['plan']['manipulation_share']:.2f}, navigation "
+             f"(with driving) {1 - s['plan']['manipulation_share']:.2f}; the paper uses 0.50 / 0.50 "
+             "(see the demo's docstring for why the demo does not).", "",
              "| dataset | domain | train / val episodes | steps | sampling weight |",
              "|---|---|---|---|---|"]
     for row in s["data"]:
