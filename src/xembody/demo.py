@@ -3,12 +3,8 @@
 1. **Record** a small cross-embodiment mixture in the simulator, through the real formats: the
    WidowX arm's two-object reaching as RLDS (TFDS layout) and the LoCoBot base driving indoor
    scenes in the GNM layout (plus, in the full demo, the car as BDD100K video + GPS).
-2. **Train** ``cpu-small`` on the mixture, with a progress bar; checkpoints, TensorBoard logs
-   and the configs used land in the run. The paper balances manipulation and navigation 50/50
-   (``configs/mixtures/paper.yaml``); the demo gives manipulation 0.75 because its 20 CPU
-   minutes are too few for both at half the batch each: measured on this machine, 50/50 gave
-   two-object reaching 10% [3-30] and the held-out hallway 0% after 2,000 steps, while reaching
-   alone reached 93% [79-98] in the same steps (docs/eval.md).
+2. **Train** ``cpu-small`` on the 50/50 manipulation/navigation mixture (the paper's rule),
+   with a progress bar; checkpoints, TensorBoard logs and the configs used land in the run.
 3. **Evaluate** in closed loop on held-out seeds and scenes: two-object reaching (wrist camera,
    goal image) and LoCoBot navigation by a recorded map in the held-out hallway, next to the
    expert and random references of the same harness.
@@ -40,7 +36,7 @@ class DemoPlan:
     batch_size: int
     eval_episodes: int
     nav_eval_episodes: int
-    manipulation_share: float = 0.75
+    manipulation_share: float = 0.5
     workers: int = 2
     image_size: int = 64
 
@@ -199,8 +195,8 @@ def _write_report(out: Path, s: dict, table: str, curves: str | None) -> None:
              f"evaluation {t['eval_s'] / 60:.1f} min. Checkpoint: `{s['checkpoint']}`.", "",
              "## Data (recorded in the simulator, read back through the real formats)", "",
              f"Domain shares: manipulation {s['plan']['manipulation_share']:.2f}, navigation "
-             f"(with driving) {1 - s['plan']['manipulation_share']:.2f}; the paper uses 0.50 / 0.50 "
-             "(see the demo's docstring for why the demo does not).", "",
+             f"(with driving) {1 - s['plan']['manipulation_share']:.2f} (the paper: 0.50 / 0.50).",
+             "",
              "| dataset | domain | train / val episodes | steps | sampling weight |",
              "|---|---|---|---|---|"]
     for row in s["data"]:
