@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import platform
-import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -35,10 +34,7 @@ import torch
 from xembody.deploy.client import PolicyClient
 from xembody.deploy.policy import Policy
 from xembody.deploy.server import PolicyServer, ServerConfig
-
-# the checkpoint writer the deploy tests use (an untrained model with real specs and stats)
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.deploy.conftest import write_untrained_checkpoint  # noqa: E402
+from xembody.testing import write_untrained_checkpoint
 
 
 def stats(latencies_s: list[float], wall_s: float) -> dict[str, float]:

@@ -39,7 +39,7 @@ def test_random_agent_stays_near_zero():
 
 
 def test_policy_agent_runs_a_checkpoint_in_closed_loop(tmp_path):
-    from tests.deploy.conftest import write_untrained_checkpoint
+    from xembody.testing import write_untrained_checkpoint
 
     ckpt = write_untrained_checkpoint(tmp_path / "ckpt", datasets=("sim_widowx", "go_stanford"))
     task = (EvalTask("manipulation", "two_object_reach", "widowx"),)
