@@ -99,13 +99,7 @@ class ManipulationEnv(MujocoEnv):
         m = self.model
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
         body, geom = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
-        ids = arm_handles(m)
-        self._gripper, self._gripper_qpos = ids["gripper"], ids["gripper_qpos"]
-        self._target_mocap, self._link_mocap = ids["target_mocap"], ids["link_mocap"]
-        self._fingers, self._finger_qpos = ids["fingers"], ids["finger_qpos"]
-        self._finger_geoms = ids["finger_geoms"]
-        gripper_bodies = {self._gripper} | {int(m.geom_bodyid[g]) for g in self._finger_geoms}
-        self._gripper_mask = self.geom_mask(self.body_geoms(gripper_bodies))
+        bind_arm_handles(self)
         fixtures = [g for g in range(m.ngeom)
                     if (mujoco.mj_id2name(m, geom, g) or "").startswith(FIXTURE_PREFIXES)]
         self._fixture_mask = self.geom_mask(fixtures)
@@ -338,6 +332,21 @@ class ManipulationEnv(MujocoEnv):
     def _set_extra_state(self, extra):
         self._target, self._path, self._gripper_cmd, self._collided, self.collided_ever = extra
         self._pose_arm()
+
+
+def bind_arm_handles(env) -> None:
+    """Give ``env`` (a MujocoEnv whose model :func:`build_arm` built) the arm's MuJoCo ids as
+    ``_gripper``, ``_gripper_qpos``, ``_target_mocap``, ``_link_mocap``, ``_fingers``,
+    ``_finger_qpos``, ``_finger_geoms``, and ``_gripper_mask`` (the gripper's and fingers'
+    geoms, for contact checks). Shared by the table arms and the mobile manipulator."""
+    m = env.model
+    ids = arm_handles(m)
+    env._gripper, env._gripper_qpos = ids["gripper"], ids["gripper_qpos"]
+    env._target_mocap, env._link_mocap = ids["target_mocap"], ids["link_mocap"]
+    env._fingers, env._finger_qpos = ids["fingers"], ids["finger_qpos"]
+    env._finger_geoms = ids["finger_geoms"]
+    gripper_bodies = {env._gripper} | {int(m.geom_bodyid[g]) for g in env._finger_geoms}
+    env._gripper_mask = env.geom_mask(env.body_geoms(gripper_bodies))
 
 
 def limit_tilt(quat: np.ndarray) -> np.ndarray:

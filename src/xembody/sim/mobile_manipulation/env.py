@@ -54,11 +54,10 @@ from xembody.sim.manipulation.arms import (
     CameraMount,
     Embodiment,
     GripperCode,
-    arm_handles,
     arm_link_poses,
     build_arm,
 )
-from xembody.sim.manipulation.env import WINDUP, limit_tilt
+from xembody.sim.manipulation.env import WINDUP, bind_arm_handles, limit_tilt
 from xembody.sim.manipulation.expert import ScriptedExpert, finger_target
 from xembody.sim.manipulation.objects import add_object, get_object
 from xembody.sim.manipulation.scenes import PLATE_RADIUS, PLATE_TOP, add_plate
@@ -195,13 +194,7 @@ class MobileManipulationEnv(NavigationEnv):
         m = self.model
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
         body = mujoco.mjtObj.mjOBJ_BODY
-        ids = arm_handles(m)
-        self._gripper, self._gripper_qpos = ids["gripper"], ids["gripper_qpos"]
-        self._target_mocap, self._link_mocap = ids["target_mocap"], ids["link_mocap"]
-        self._fingers, self._finger_qpos = ids["fingers"], ids["finger_qpos"]
-        self._finger_geoms = ids["finger_geoms"]
-        gripper_bodies = {self._gripper} | {int(m.geom_bodyid[g]) for g in self._finger_geoms}
-        self._gripper_mask = self.geom_mask(self.body_geoms(gripper_bodies))
+        bind_arm_handles(self)
         self._scene_mask = self.geom_mask([g for g in range(m.ngeom)
                                            if m.geom_bodyid[g] == 0 and m.geom_contype[g] & 1])
         egg = name(body, f"obj_{EGG.name}")
