@@ -103,3 +103,43 @@ def test_two_process_gloo_ddp_matches_single_process(tmp_path):
     state = ckpt.load_train_state(ckpt.resolve(tmp_path / "ddp/checkpoints"))
     assert state["sampler_position"] == 4 * 4  # per rank: 4 steps x 4 samples
     assert_close(weights(single), weights(tmp_path / "ddp"), atol=2e-5)
+
+
+class ZeroPolicy(torch.nn.Module):
+    """Predicts all-zero actions and distance 0, so validation's errors have a known answer."""
+
+    def encode(self, obs, goal, goal_mask):
+        return torch.zeros(obs.shape[0], 1)
+
+    def sample_actions(self, z, num_samples, generator=None):
+        return torch.zeros(z.shape[0], num_samples, 8, 7)
+
+    def predict_distance(self, z):
+        return torch.zeros(z.shape[0])
+
+
+def test_validation_reports_each_domain(tmp_path):
+    from xembody.data.loader import make_loader
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.data.registry.spec import DOMAINS
+    from xembody.train.loop import Runtime, validate
+
+    cfg = config(tmp_path, "val_samples=24")
+    mixture = Mixture(MixtureConfig.from_file(cfg.mixture_path()), cfg.sampling_config())
+    out = validate(ZeroPolicy(), mixture, cfg, Runtime(0, 1, 0, torch.device("cpu"), None), 8)
+    loader, _ = make_loader(mixture, 8, seed=cfg.seed, split="val", num_samples=24)
+    batches = list(loader)
+    actions = torch.cat([b["actions"] for b in batches])
+    valid = ~torch.cat([b["action_pad"] for b in batches])
+    distance = torch.cat([b["distance"] for b in batches])
+    domain = torch.cat([b["domain_id"] for b in batches])
+    seen = sorted({DOMAINS[int(d)] for d in domain})
+    assert {"manipulation", "navigation"} <= set(seen)
+    assert {k.split("/")[0] for k in out if "/" in k} == set(seen)
+    for prefix, rows in [("", torch.ones_like(domain, dtype=torch.bool))] + [
+            (f"{d}/", domain == DOMAINS.index(d)) for d in seen]:
+        mse = (actions ** 2).mean(-1)[valid & rows[:, None]].mean()
+        for name in ("goal", "no_goal"):  # a zero policy ignores the goal
+            assert out[f"{prefix}action_mse_{name}"] == pytest.approx(float(mse), rel=1e-5)
+            assert out[f"{prefix}distance_mae_{name}"] == pytest.approx(
+                float(distance[rows].abs().mean()), rel=1e-5)

@@ -31,6 +31,7 @@ from torch.optim.swa_utils import AveragedModel
 from xembody.config import ConfigError, to_dict
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture, MixtureConfig
+from xembody.data.registry.spec import DOMAINS
 from xembody.models.policy_model import PolicyModel
 from xembody.train import checkpoint as ckpt
 from xembody.train.config import TrainConfig
@@ -147,15 +148,29 @@ def _all_reduce(values: list[float], runtime: Runtime) -> list[float]:
 def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runtime: Runtime,
              batch_size: int) -> dict[str, float]:
     """Action MSE (normalized units, unpadded entries) and distance MAE (steps) on held-out
-    episodes, with the goal shown and with it hidden. The same samples every time."""
+    episodes, with the goal shown and with it hidden. The same samples every time.
+
+    Keys ``action_mse_goal``, ``action_mse_no_goal``, ``distance_mae_goal``,
+    ``distance_mae_no_goal`` cover every sample; the same four prefixed by a domain
+    (``manipulation/action_mse_goal`` ...) cover that domain's samples, so one can see in
+    which domain the policy uses the goal (shown < hidden) and in which it ignores it.
+    """
     model.eval()
     loader, _ = make_loader(mixture, batch_size, seed=config.seed, split="val",
                             num_samples=config.val_samples, num_workers=0)
     sums: dict[str, float] = {}
+
+    def add(key: str, value: torch.Tensor) -> None:
+        sums[key] = sums.get(key, 0.0) + float(value)
+
     generator = torch.Generator(device=runtime.device).manual_seed(config.seed)
     for batch in loader:
         batch = _to_device(batch, runtime.device)
         valid = ~batch["action_pad"]
+        groups = [("", torch.ones_like(valid[:, 0]))]
+        if "domain_id" in batch:
+            groups += [(f"{domain}/", batch["domain_id"] == i) for i, domain in enumerate(DOMAINS)
+                       if bool((batch["domain_id"] == i).any())]
         for name, hidden in (("goal", False), ("no_goal", True)):
             mask = torch.full_like(batch["goal_mask"], hidden)
             with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
@@ -164,18 +179,22 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
                 actions = model.sample_actions(z, 1, generator=generator)[:, 0].float()
                 distance = model.predict_distance(z).float()
             err = ((actions - batch["actions"]) ** 2).mean(-1)
-            sums[f"action_mse_{name}"] = sums.get(f"action_mse_{name}", 0.0) + float(err[valid].sum())
-            sums[f"distance_mae_{name}"] = sums.get(f"distance_mae_{name}", 0.0) + float(
-                (distance - batch["distance"]).abs().sum())
-        sums["steps"] = sums.get("steps", 0.0) + float(valid.sum())
-        sums["samples"] = sums.get("samples", 0.0) + len(valid)
+            dist_err = (distance - batch["distance"]).abs()
+            for prefix, rows in groups:
+                add(f"{prefix}action_mse_{name}", err[valid & rows[:, None]].sum())
+                add(f"{prefix}distance_mae_{name}", dist_err[rows].sum())
+        for prefix, rows in groups:
+            add(f"{prefix}steps", (valid & rows[:, None]).sum())
+            add(f"{prefix}samples", rows.sum())
     model.train()
-    if not sums:
-        return {}
     out = {}
-    for name in ("goal", "no_goal"):
-        out[f"action_mse_{name}"] = sums[f"action_mse_{name}"] / max(1.0, sums["steps"])
-        out[f"distance_mae_{name}"] = sums[f"distance_mae_{name}"] / sums["samples"]
+    for prefix in dict.fromkeys(k.rpartition("/")[0] for k in sums):
+        prefix = f"{prefix}/" if prefix else ""
+        for name in ("goal", "no_goal"):
+            out[f"{prefix}action_mse_{name}"] = (sums[f"{prefix}action_mse_{name}"]
+                                                 / max(1.0, sums[f"{prefix}steps"]))
+            out[f"{prefix}distance_mae_{name}"] = (sums[f"{prefix}distance_mae_{name}"]
+                                                   / max(1.0, sums[f"{prefix}samples"]))
     return out
 
 
