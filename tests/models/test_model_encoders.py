@@ -9,6 +9,7 @@ from xembody.models.config import get_preset
 from xembody.models.encoders import (
     EfficientNetTrunk,
     ImageEncoder,
+    SmallCNN,
     group_count,
     replace_batchnorm_with_groupnorm,
 )
@@ -50,6 +51,21 @@ def test_efficientnet_b3_trunk_has_only_groupnorm_and_pools_features():
     assert norms and all(m.num_channels % m.num_groups == 0 for m in norms)
     out = trunk(torch.randn(2, 3, 32, 32))
     assert out.shape == (2, 1536) and torch.isfinite(out).all()
+
+
+@pytest.mark.parametrize("size, side", [(64, 4), (96, 6), (50, 4), (32, 2)])
+def test_spatial_small_cnn_keeps_the_map_that_the_pooled_one_averages(size, side):
+    torch.manual_seed(0)
+    pooled, spatial = SmallCNN(6, size), SmallCNN(6, size, keep_spatial=True)
+    spatial.load_state_dict(pooled.state_dict())  # the same convolutions, no new weights
+    assert (pooled.out_features, spatial.out_features) == (128, 128 * side * side)
+    x = torch.randn(3, 6, size, size)
+    kept = spatial(x)
+    assert kept.shape == (3, 128 * side * side)
+    assert torch.allclose(kept.view(3, 128, side, side).mean((2, 3)), pooled(x), atol=1e-5)
+    encoder = ImageEncoder("cnn-small-spatial", 6, size, 32)
+    assert encoder.proj.in_features == 128 * side * side
+    assert encoder(torch.randint(0, 256, (2, size, size, 6), dtype=torch.uint8)).shape == (2, 32)
 
 
 def _b0_file(tmp_path, name="efficientnet-b0"):

@@ -188,7 +188,7 @@ def test_encoder_convolutions_run_channels_last(tiny):
 
 def test_cpu_small_preset_builds_with_its_documented_shape():
     cfg = get_preset("cpu-small")
-    assert (cfg.image_size, cfg.num_frames, cfg.obs_encoder) == (64, 2, "cnn-small")
+    assert (cfg.image_size, cfg.num_frames, cfg.obs_encoder) == (64, 2, "cnn-small-spatial")
     model = PolicyModel(cfg).eval()
     s = cfg.image_size
     with torch.no_grad():

@@ -19,8 +19,10 @@ ACTION_DIM = 7
 """Width of the unified action ``[dx, dy, dz, droll, dpitch, dyaw, gripper]``."""
 
 EFFICIENTNETS: tuple[str, ...] = tuple(f"efficientnet-b{i}" for i in range(8))
+SMALL_CNNS: tuple[str, ...] = ("cnn-small", "cnn-small-spatial")
 EncoderName = Literal[
     "cnn-small",
+    "cnn-small-spatial",
     "efficientnet-b0",
     "efficientnet-b1",
     "efficientnet-b2",
@@ -45,8 +47,10 @@ class ModelConfig:
         context: number of past frames C; the observation holds C+1 frames t-C..t.
         chunk: number of future actions K predicted per call.
         obs_encoder: trunk shared by the C+1 history frames: ``efficientnet-b0`` .. ``-b7``
-            (efficientnet-pytorch, BatchNorm swapped for GroupNorm) or ``cnn-small`` (4 conv
-            layers 32-64-64-128, stride 2, GroupNorm; ~0.1M parameters, for CPU training).
+            (efficientnet-pytorch, BatchNorm swapped for GroupNorm), ``cnn-small`` (4 conv
+            layers 32-64-64-128, stride 2, GroupNorm, average pooled; ~0.1M parameters, for CPU
+            training) or ``cnn-small-spatial`` (the same convolutions, the final
+            ceil(image_size/16)^2 x 128 map flattened instead of pooled, so positions survive).
         goal_encoder: trunk for the current frame and the goal stacked on channels (6 channels).
             Ignored when ``goal_conditioned`` is false (no goal encoder is built then).
         encoder_weights: optional safetensors file holding an efficientnet-pytorch
@@ -173,8 +177,8 @@ PRESETS: dict[str, ModelConfig] = {
         unet_dims=(64, 128), unet_groups=8, step_embed_dim=16,
     ),
     "cpu-small": ModelConfig(
-        image_size=64, context=1, chunk=8, obs_encoder="cnn-small", goal_encoder="cnn-small",
-        embed_dim=256, heads=4, layers=2, ff_dim=512, positional_encoding="learned",
+        image_size=64, context=1, chunk=8, obs_encoder="cnn-small-spatial",
+        goal_encoder="cnn-small-spatial", embed_dim=256, heads=4, layers=2, ff_dim=512, positional_encoding="learned",
         unet_dims=(64, 128, 256), step_embed_dim=64,
     ),
     "paper-27m": _paper("efficientnet-b3", (128, 256, 512), 4, 1024, 128),

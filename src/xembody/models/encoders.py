@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from xembody.config import ConfigError
-from xembody.models.config import EFFICIENTNETS
+from xembody.models.config import EFFICIENTNETS, SMALL_CNNS
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -59,21 +59,29 @@ def _to_groupnorm(bn: nn.BatchNorm2d, channels_per_group: int) -> nn.GroupNorm:
 
 
 class SmallCNN(nn.Module):
-    """4 stride-2 3x3 convolutions (32-64-64-128) with GroupNorm and SiLU, average pooled.
+    """4 stride-2 3x3 convolutions (32-64-64-128) with GroupNorm and SiLU.
 
-    Input float [N, in_channels, H, W]; output [N, 128]. About 0.1M parameters: the encoder
-    that makes training on a 2-core CPU practical (docs/model.md).
+    Input float [N, in_channels, H, W]. ``keep_spatial=False``: average pooled, output
+    [N, 128]. ``keep_spatial=True``: the final ceil(H/16) x ceil(W/16) x 128 map flattened,
+    output [N, 128 * ceil(H/16) * ceil(W/16)] (2048 at 64 px), so *where* a feature fired
+    survives: average pooling keeps only *that* it fired, and a goal-reaching policy must
+    tell the red box on the left from the red box on the right. About 0.1M parameters: the
+    encoder that makes training on a 2-core CPU practical (docs/model.md).
     """
 
-    def __init__(self, in_channels: int):
+    def __init__(self, in_channels: int, image_size: int, keep_spatial: bool = False):
         super().__init__()
         layers: list[nn.Module] = []
         for width in CNN_SMALL_CHANNELS:
             layers += [nn.Conv2d(in_channels, width, 3, stride=2, padding=1),
                        nn.GroupNorm(8, width), nn.SiLU()]
             in_channels = width
-        self.net = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
-        self.out_features = CNN_SMALL_CHANNELS[-1]
+        side = image_size
+        for _ in CNN_SMALL_CHANNELS:
+            side = (side + 1) // 2
+        pool = [] if keep_spatial else [nn.AdaptiveAvgPool2d(1)]
+        self.net = nn.Sequential(*layers, *pool, nn.Flatten())
+        self.out_features = CNN_SMALL_CHANNELS[-1] * (side * side if keep_spatial else 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -155,14 +163,14 @@ class ImageEncoder(nn.Module):
         super().__init__()
         if name in EFFICIENTNETS:
             self.trunk: nn.Module = EfficientNetTrunk(name, in_channels, image_size, weights)
-        elif name == "cnn-small":
+        elif name in SMALL_CNNS:
             if weights is not None:
-                raise ConfigError("encoder_weights: only EfficientNet encoders load weights, "
-                                  "the obs_encoder is cnn-small")
-            self.trunk = SmallCNN(in_channels)
+                raise ConfigError(f"encoder_weights: only EfficientNet encoders load weights, "
+                                  f"the obs_encoder is {name}")
+            self.trunk = SmallCNN(in_channels, image_size, keep_spatial=name == "cnn-small-spatial")
         else:
-            raise ConfigError(f"encoder {name!r}: unknown, expected cnn-small or one of "
-                              f"{list(EFFICIENTNETS)}")
+            raise ConfigError(f"encoder {name!r}: unknown, expected one of "
+                              f"{list(SMALL_CNNS) + list(EFFICIENTNETS)}")
         self.proj = nn.Linear(self.trunk.out_features, out_dim)
         reps = in_channels // 3
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN * reps).view(1, -1, 1, 1),
