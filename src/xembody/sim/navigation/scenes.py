@@ -904,28 +904,24 @@ def _buildings(scene: Scene, rng, xr, yr, *, facing: str) -> None:
         glass = hsv(rng.uniform(0.55, 0.62), rng.uniform(0.2, 0.5), rng.uniform(0.2, 0.4))
         facades.append(scene.look(f"facade{k + i}", "checker", wall[:3], glass[:3],
                                   repeat=(0.33, 0.33)))
+
+    def row(lo: float, hi: float, box) -> None:
+        # Buildings side by side from lo to hi; box(s, w, depth, h) -> (centre, half sizes).
+        s = lo
+        while s < hi:
+            w, depth, h = rng.uniform(6.0, 14.0), rng.uniform(8.0, 14.0), rng.uniform(4.0, 16.0)
+            centre, half = box(s, w, depth, h)
+            scene.add(Prim("box", centre, half, material=facades[int(rng.integers(3))]))
+            s += w
+
     if facing in ("north", "south_east"):
-        x = x0
-        y_face = y1 if facing == "north" else y0
-        while x < x1:
-            w = rng.uniform(6.0, 14.0)
-            depth = rng.uniform(8.0, 14.0)
-            h = rng.uniform(4.0, 16.0)
-            yc = y_face - depth / 2 if facing == "north" else y_face + depth / 2
-            scene.add(Prim("box", (x + w / 2, yc, h / 2), (w / 2 - 0.1, depth / 2, h / 2),
-                           material=facades[int(rng.integers(3))]))
-            x += w
+        y_face, back = (y1, -1.0) if facing == "north" else (y0, 1.0)
+        row(x0, x1, lambda x, w, d, h: ((x + w / 2, y_face + back * d / 2, h / 2),
+                                        (w / 2 - 0.1, d / 2, h / 2)))
     if facing in ("west", "south_east"):
-        y = y0
-        x_face = x0 if facing == "west" else x1
-        while y < y1:
-            w = rng.uniform(6.0, 14.0)
-            depth = rng.uniform(8.0, 14.0)
-            h = rng.uniform(4.0, 16.0)
-            xc = x_face + depth / 2 if facing == "west" else x_face - depth / 2
-            scene.add(Prim("box", (xc, y + w / 2, h / 2), (depth / 2, w / 2 - 0.1, h / 2),
-                           material=facades[int(rng.integers(3))]))
-            y += w
+        x_face, back = (x0, 1.0) if facing == "west" else (x1, -1.0)
+        row(y0, y1, lambda y, w, d, h: ((x_face + back * d / 2, y + w / 2, h / 2),
+                                        (d / 2, w / 2 - 0.1, h / 2)))
 
 
 # --- roads ----------------------------------------------------------------------------------
