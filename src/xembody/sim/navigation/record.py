@@ -137,6 +137,27 @@ def _stage(out_dir: Path, name: str, overwrite: bool) -> Path:
     return temp_dir_beside(final)
 
 
+def _record_into(stage: Path, name: str, config: NavRecordConfig, episodes: int,
+                 write_episode, *, seed_start: int, workers: int, keep_failures: bool,
+                 progress: bool) -> None:
+    """Record ``episodes`` and hand each to ``write_episode(i, episode) -> (metadata row,
+    positions written [T, 2])``, then write the dataset's summary into ``stage / name``."""
+    from xembody.sim.record import record_episodes
+
+    metas, steps = [], []
+    stream = record_episodes(config, episodes, seed_start=seed_start, workers=workers,
+                             keep_failures=keep_failures, progress=progress)
+    try:
+        for i, episode in enumerate(stream):
+            row, position = write_episode(i, episode)
+            metas.append(row)
+            steps += np.linalg.norm(np.diff(position, axis=0), axis=1).tolist()
+    finally:
+        stream.close()
+    write_json_atomic(stage / name / SIM_INFO,
+                      _summary(config, metas, steps, seed_start, keep_failures))
+
+
 def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str | Path, *,
                        workers: int = 1, seed_start: int = 0,
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
@@ -145,7 +166,6 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring); returns the dataset folder."""
     from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
-    from xembody.sim.record import record_episodes
 
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
@@ -156,23 +176,18 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     stage = _stage(out_dir, name, overwrite)
     try:
         splits: dict[str, list[str]] = {"train": [], "test": []}
-        metas, steps = [], []
-        stream = record_episodes(config, episodes, seed_start=seed_start, workers=workers,
-                                 keep_failures=keep_failures, progress=progress)
-        try:
-            for i, episode in enumerate(stream):
-                meta = episode["episode_metadata"]
-                traj = f"seed_{meta['seed']:07d}"
-                write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
-                                     episode["images"])
-                splits["test" if _split_of(i) else "train"].append(traj)
-                metas.append({"trajectory": traj, **meta})
-                steps += np.linalg.norm(np.diff(episode["position"], axis=0), axis=1).tolist()
-        finally:
-            stream.close()
+
+        def write(i: int, episode: dict) -> tuple[dict, np.ndarray]:
+            meta = episode["episode_metadata"]
+            traj = f"seed_{meta['seed']:07d}"
+            write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
+                                 episode["images"])
+            splits["test" if _split_of(i) else "train"].append(traj)
+            return {"trajectory": traj, **meta}, episode["position"]
+
+        _record_into(stage, name, config, episodes, write, seed_start=seed_start,
+                     workers=workers, keep_failures=keep_failures, progress=progress)
         write_gnm_splits(stage, name, splits)
-        write_json_atomic(stage / name / SIM_INFO,
-                          _summary(config, metas, steps, seed_start, keep_failures))
         # the split files first: the dataset folder appearing is the commit point
         replace_dir(stage / "data_splits" / name, _mkparent(out_dir / "data_splits" / name))
         return replace_dir(stage / name, out_dir / name)
@@ -223,7 +238,6 @@ def record_bdd100k_dataset(episodes: int, out_dir: str | Path, *, embodiment: st
     module docstring; ``gps_rate_hz``: default the 4 Hz control rate); returns the dataset
     root."""
     from xembody.data.formats.bdd100k import write_bdd100k_clip
-    from xembody.sim.record import record_episodes
 
     check_pair(embodiment, scene)
     if image_size[0] % 2 or image_size[1] % 2:
@@ -238,25 +252,19 @@ def record_bdd100k_dataset(episodes: int, out_dir: str | Path, *, embodiment: st
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
     try:
-        metas, steps = [], []
-        stream = record_episodes(config, episodes, seed_start=seed_start, workers=workers,
-                                 keep_failures=keep_failures, progress=progress)
-        try:
-            for i, ep in enumerate(stream):
-                meta = ep["episode_metadata"]
-                # end on a GPS fix: the reader samples only where video and track overlap
-                t = (len(ep["position"]) - 1) // every * every + 1
-                clip = f"sim-{meta['seed']:07d}"
-                info = bdd_info(clip, meta["seed"], ep["position"][:t], ep["yaw"][:t],
-                                ep["speed"][:t], rate, every)
-                split = "val" if _split_of(i) else "train"
-                write_bdd100k_clip(stage / name, split, clip, ep["images"][:t], rate, info)
-                metas.append({"clip": f"{split}/{clip}", "steps": t, **meta})
-                steps += np.linalg.norm(np.diff(ep["position"][:t], axis=0), axis=1).tolist()
-        finally:
-            stream.close()
-        write_json_atomic(stage / name / SIM_INFO,
-                          _summary(config, metas, steps, seed_start, keep_failures))
+        def write(i: int, ep: dict) -> tuple[dict, np.ndarray]:
+            meta = ep["episode_metadata"]
+            # end on a GPS fix: the reader samples only where video and track overlap
+            t = (len(ep["position"]) - 1) // every * every + 1
+            clip = f"sim-{meta['seed']:07d}"
+            info = bdd_info(clip, meta["seed"], ep["position"][:t], ep["yaw"][:t],
+                            ep["speed"][:t], rate, every)
+            split = "val" if _split_of(i) else "train"
+            write_bdd100k_clip(stage / name, split, clip, ep["images"][:t], rate, info)
+            return {"clip": f"{split}/{clip}", "steps": t, **meta}, ep["position"][:t]
+
+        _record_into(stage, name, config, episodes, write, seed_start=seed_start,
+                     workers=workers, keep_failures=keep_failures, progress=progress)
         return replace_dir(stage / name, out_dir / name)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
