@@ -86,8 +86,12 @@ def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
     (configs / "mixture.yaml").write_text(yaml.safe_dump(mixture, sort_keys=False))
     train = {
         "data": {"mixture": "mixture.yaml", "num_workers": 1,
-                 "sampling": {"goal_min": 20, "goal_max": 40, "goal_mask_prob": 0.25,
-                              "views": "wrist_only", "short_episodes": "keep"}},
+                 # Arm goals 20-40 steps ahead (the paper); navigation goals 1-20 (GNM /
+                 # NoMaD), so the distance head learns the short distances the topological
+                 # navigator localizes with.
+                 "sampling": {"goal_min": 20, "goal_max": 40, "navigation_goal_range": [1, 20],
+                              "goal_mask_prob": 0.25, "views": "wrist_only",
+                              "short_episodes": "keep"}},
         "preset": "cpu-small", "model": {"noise_draws": 4}, "steps": plan.train_steps,
         "batch_size": plan.batch_size,
         "optim": {"lr": 3.0e-4, "warmup_steps": min(200, plan.train_steps // 5), "ema_decay": 0.999},

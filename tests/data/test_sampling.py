@@ -107,8 +107,26 @@ def test_spec_view_missing_from_data_is_an_error(tmp_path):
         DatasetIndex(bad, FIXTURES / "rlds/bridge/0.1.0", use_cache=False)
 
 
+def test_navigation_goal_range_applies_to_navigation_datasets_only(bridge):
+    from tests.conftest import FIXTURES
+
+    gnm = DatasetIndex(get_spec("go_stanford"), FIXTURES / "gnm/go_stanford", use_cache=False)
+    cfg = SamplingConfig(context=1, chunk_size=4, goal_min=20, goal_max=40,
+                         navigation_goal_range=(1, 3), image_size=(16, 16), short_episodes="keep")
+    assert cfg.min_episode_length(navigation=True) == 2 and cfg.min_episode_length() == 21
+    nav_entry, arm_entry = gnm.entries["train"][0], bridge.entries["train"][0]
+    nav = [int(draw_sample(gnm, nav_entry, 0, np.random.default_rng(i), cfg)["distance"])
+           for i in range(60)]
+    assert set(nav) == {1, 2, 3}  # every offset of the navigation range, nothing else
+    arm = draw_sample(bridge, arm_entry, 0, np.random.default_rng(0), cfg)
+    assert arm["distance"] == arm_entry.length - 1  # 20-40 steps, clamped to a 12-step episode
+    assert SamplingConfig().goal_range(navigation=True) == (20, 40)  # default: the paper's range
+
+
 def test_bad_sampling_config_names_the_field():
     with pytest.raises(ConfigError, match="goal_min"):
         from_dict(SamplingConfig, {"goal_min": 10, "goal_max": 5})
+    with pytest.raises(ConfigError, match="navigation_goal_range: need 1 <= min <= max"):
+        from_dict(SamplingConfig, {"navigation_goal_range": [5, 2]})
     with pytest.raises(ConfigError, match="views: expected one of"):
         from_dict(SamplingConfig, {"views": "left_eye"})

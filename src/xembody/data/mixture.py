@@ -161,7 +161,7 @@ class Mixture:
             spec, path = config.resolve(entry)
             index = DatasetIndex(
                 spec, path, chunk_size=sampling.chunk_size, val_fraction=sampling.val_fraction,
-                skip_bad=skip_bad, min_length=sampling.min_episode_length,
+                skip_bad=skip_bad, min_length=sampling.min_episode_length(spec.is_navigation),
                 short_episodes=sampling.short_episodes, use_cache=use_cache, name=entry.name,
             )
             self._check_views(index)

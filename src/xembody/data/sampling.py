@@ -26,12 +26,18 @@ class SamplingConfig:
         chunk_size: K, the number of future actions predicted.
         goal_min, goal_max: the goal frame is t+g with g uniform in [goal_min, goal_max] steps
             (paper: 20-40), clamped to the last frame.
+        navigation_goal_range: (min, max) steps that replace goal_min..goal_max for navigation
+            and driving datasets; None (the default, the paper's text) uses goal_min..goal_max
+            everywhere. The topological navigator localizes on predicted distances and moves
+            its subgoal on when one falls under its close threshold (NoMaD: 3 steps); a distance
+            head trained on 20-40 step goals never predicts that, so a policy meant to navigate
+            by a map wants short goals here (GNM / NoMaD train distances up to 20).
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
         image_size: (height, width) of every image after the aspect-preserving resize.
         views: ``all`` (a camera drawn uniformly per sample among the spec's usable views) or
             ``wrist_only`` (manipulation datasets use their wrist camera only; the paper's
             egocentric ablation). Navigation datasets always use their forward camera.
-        short_episodes: episodes shorter than max(C+1, goal_min+1) steps: ``error``, ``skip``
+        short_episodes: episodes shorter than max(C+1, goal min+1) steps: ``error``, ``skip``
             (counted and logged) or ``keep`` (the window repeats frames, the goal is clamped).
         val_fraction: share of episodes held out for validation where a dataset has no
             held-out split of its own.
@@ -41,6 +47,7 @@ class SamplingConfig:
     chunk_size: int = 8
     goal_min: int = 20
     goal_max: int = 40
+    navigation_goal_range: tuple[int, int] | None = None
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
     views: Literal["all", "wrist_only"] = "all"
@@ -56,6 +63,11 @@ class SamplingConfig:
             raise ConfigError(
                 f"goal_min: need 1 <= goal_min <= goal_max, got {self.goal_min}..{self.goal_max}"
             )
+        if self.navigation_goal_range is not None:
+            lo, hi = self.navigation_goal_range
+            if not 1 <= lo <= hi:
+                raise ConfigError(f"navigation_goal_range: need 1 <= min <= max, got "
+                                  f"{list(self.navigation_goal_range)}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
         if min(self.image_size) < 8:
@@ -63,9 +75,15 @@ class SamplingConfig:
         if not 0.0 <= self.val_fraction < 1.0:
             raise ConfigError(f"val_fraction: must be in [0, 1), got {self.val_fraction}")
 
-    @property
-    def min_episode_length(self) -> int:
-        return max(self.context + 1, self.goal_min + 1, 2)
+    def goal_range(self, navigation: bool) -> tuple[int, int]:
+        """(min, max) goal offset in steps for a navigation (or driving) or an arm dataset."""
+        if navigation and self.navigation_goal_range is not None:
+            return self.navigation_goal_range
+        return self.goal_min, self.goal_max
+
+    def min_episode_length(self, navigation: bool = False) -> int:
+        """Episodes shorter than this are ``short_episodes``."""
+        return max(self.context + 1, self.goal_range(navigation)[0] + 1, 2)
 
 
 def usable_cameras(index: DatasetIndex, entry: EpisodeEntry, views: str) -> tuple[str, ...]:
@@ -98,7 +116,8 @@ def draw_sample(
             f"(episode {entry.ref.episode_id} has {list(entry.cameras)})"
         )
     camera = cameras[int(rng.integers(len(cameras)))]
-    offset = int(rng.integers(config.goal_min, config.goal_max + 1))
+    goal_min, goal_max = config.goal_range(index.spec.is_navigation)
+    offset = int(rng.integers(goal_min, goal_max + 1))
     goal_index = min(t + offset, entry.length - 1)
     goal_mask = bool(rng.random() < config.goal_mask_prob)
 
