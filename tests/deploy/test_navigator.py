@@ -284,3 +284,20 @@ def test_real_checkpoint_through_navigator_and_runner(tiny_checkpoint):
     runner = ManipulationRunner(policy, ManipulationConfig(dataset="bridge"), goal=images[0])
     action = runner.step(frame)
     assert action.shape == (7,) and np.isfinite(action).all() and -1 <= action[6] <= 1
+
+
+def test_warns_when_the_distance_head_never_saw_short_goals(tiny_checkpoint, caplog):
+    from xembody.deploy.policy import Policy
+
+    policy = Policy.from_pretrained(tiny_checkpoint)
+    assert policy.trained_goal_range(navigation=True) is None  # this checkpoint does not say
+    cases = [({"goal_min": 20, "goal_max": 40}, True),  # the paper's range for every dataset
+             ({"goal_min": 20, "goal_max": 40, "navigation_goal_range": [1, 20]}, False)]
+    for sampling, warns in cases:
+        policy.sampling = sampling
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="xembody.deploy.navigator"):
+            TopologicalNavigator(policy, make_map(3), NavigatorConfig(dataset="nav"))
+        assert ("trained on goals 20-40 steps ahead" in caplog.text) is warns
+    assert policy.trained_goal_range(navigation=True) == (1, 20)
+    assert policy.trained_goal_range(navigation=False) == (20, 40)

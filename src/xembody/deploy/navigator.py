@@ -281,6 +281,13 @@ class TopologicalNavigator:
         self.policy = policy
         self.map = topomap
         self.config = config
+        trained = getattr(policy, "trained_goal_range", lambda navigation: None)(True)
+        if trained is not None and trained[0] >= config.close_threshold:
+            log.warning("the policy's distance head was trained on goals %d-%d steps ahead, so "
+                        "it will hardly predict a distance under close_threshold=%.3g and the "
+                        "subgoal may never move on; train with sampling.navigation_goal_range "
+                        "(e.g. [1, 20]) for map navigation", trained[0], trained[1],
+                        config.close_threshold)
         transform = policy_transform(policy)
         self._goals = np.asarray(transform(np.stack(topomap.images)))
         self.history = FrameHistory(policy.config.num_frames, transform)

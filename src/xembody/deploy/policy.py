@@ -76,12 +76,24 @@ class Policy:
     """A model, its config and the normalization of every dataset it was trained on."""
 
     def __init__(self, model: PolicyModel, datasets: dict[str, TrainedDataset],
-                 device: torch.device, checkpoint: Path | None = None):
+                 device: torch.device, checkpoint: Path | None = None,
+                 sampling: dict | None = None):
         self.model = model.eval()
         self.config: ModelConfig = model.config
         self.datasets = datasets
         self.device = device
         self.checkpoint = checkpoint
+        self.sampling = sampling or {}  # the training run's data.sampling, as saved
+
+    def trained_goal_range(self, navigation: bool) -> tuple[int, int] | None:
+        """(min, max) goal offsets in steps the model was trained on for navigation or arm
+        datasets, so the distances its head has seen; None when the checkpoint does not say."""
+        nav = self.sampling.get("navigation_goal_range")
+        if navigation and nav is not None:
+            return int(nav[0]), int(nav[1])
+        if "goal_min" in self.sampling and "goal_max" in self.sampling:
+            return int(self.sampling["goal_min"]), int(self.sampling["goal_max"])
+        return None
 
     @classmethod
     def from_pretrained(cls, path: str | Path, *, device: str | torch.device = "cpu",
@@ -114,7 +126,8 @@ class Policy:
             datasets[name] = TrainedDataset(i, from_dict(DatasetSpec, entry["spec"]),
                                             ActionStats.from_json(entry["stats"], str(folder)))
         device = torch.device(device)
-        return cls(model.to(device), datasets, device, folder)
+        sampling = (saved.get("train") or {}).get("data", {}).get("sampling")
+        return cls(model.to(device), datasets, device, folder, sampling)
 
     def dataset(self, name: str) -> TrainedDataset:
         try:
