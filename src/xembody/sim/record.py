@@ -188,13 +188,21 @@ def _batches(config, seed_start: int, chunk: int, workers: int) -> Iterator[list
             yield _record_range((config, start, start + chunk))
         return
     # spawn, not fork: a forked OpenGL context is not usable in the child
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        pending: deque = deque()
+    pool = multiprocessing.get_context("spawn").Pool(workers)
+    pending: deque = deque()
+    try:
         while True:
             while len(pending) < 2 * workers:  # a bounded window of ranges in flight
                 start = next(starts)
                 pending.append(pool.apply_async(_record_range, ((config, start, start + chunk),)))
             yield pending.popleft().get()
+    finally:
+        # Let the few ranges in flight finish and join, rather than Pool.terminate(): killing
+        # workers mid-render sometimes left terminate() waiting forever on its handler threads.
+        pool.close()
+        for result in pending:
+            result.wait()
+        pool.join()
 
 
 def record_episodes(config, episodes: int, *, seed_start: int = 0,
