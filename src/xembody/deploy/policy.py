@@ -27,6 +27,7 @@ from xembody.config import ConfigError, from_dict
 from xembody.data.alignment import unified_to_navigation
 from xembody.data.normalization import ActionStats
 from xembody.data.registry.spec import DatasetSpec
+from xembody.data.sampling import SamplingConfig
 from xembody.data.transforms import preprocess_frames
 from xembody.models.config import ModelConfig
 from xembody.models.policy_model import PolicyModel
@@ -88,12 +89,9 @@ class Policy:
     def trained_goal_range(self, navigation: bool) -> tuple[int, int] | None:
         """(min, max) goal offsets in steps the model was trained on for navigation or arm
         datasets, so the distances its head has seen; None when the checkpoint does not say."""
-        nav = self.sampling.get("navigation_goal_range")
-        if navigation and nav is not None:
-            return int(nav[0]), int(nav[1])
-        if "goal_min" in self.sampling and "goal_max" in self.sampling:
-            return int(self.sampling["goal_min"]), int(self.sampling["goal_max"])
-        return None
+        if not self.sampling:
+            return None
+        return from_dict(SamplingConfig, self.sampling, "sampling").goal_range(navigation)
 
     @classmethod
     def from_pretrained(cls, path: str | Path, *, device: str | torch.device = "cpu",

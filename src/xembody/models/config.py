@@ -178,7 +178,8 @@ PRESETS: dict[str, ModelConfig] = {
     ),
     "cpu-small": ModelConfig(
         image_size=64, context=1, chunk=8, obs_encoder="cnn-small-spatial",
-        goal_encoder="cnn-small-spatial", embed_dim=256, heads=4, layers=2, ff_dim=512, positional_encoding="learned",
+        goal_encoder="cnn-small-spatial", embed_dim=256, heads=4, layers=2, ff_dim=512,
+        positional_encoding="learned",
         unet_dims=(64, 128, 256), step_embed_dim=64,
     ),
     "paper-27m": _paper("efficientnet-b3", (128, 256, 512), 4, 1024, 128),
