@@ -26,6 +26,7 @@ from xembody.data.episode import DataError
 from xembody.data.index import DatasetIndex
 from xembody.data.registry import get_spec
 from xembody.data.registry.spec import DOMAINS, DatasetSpec
+from xembody.data.augment import augment_sample
 from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 
 log = logging.getLogger(__name__)
@@ -236,6 +237,9 @@ class Mixture:
         t = step - (int(table[e - 1]) if e > 0 else 0)
         index = self.indexes[d]
         sample = draw_sample(index, index.entries[split][e], t, rng, self.sampling)
+        augment = self.sampling.augment
+        if split == "train" and augment.applies_to(index.spec.is_navigation):
+            sample = augment_sample(sample, augment, rng)
         sample["dataset_id"] = np.int64(d)
         sample["domain_id"] = np.int64(DOMAINS.index(index.spec.domain))
         return sample

@@ -7,12 +7,13 @@ generator it is given, so a sample is a pure function of (data, config, generato
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from xembody.config import ConfigError
+from xembody.data.augment import AugmentConfig
 from xembody.data.index import DatasetIndex, EpisodeEntry
 from xembody.data.transforms import history_indices, preprocess_image
 
@@ -41,6 +42,8 @@ class SamplingConfig:
             (counted and logged) or ``keep`` (the window repeats frames, the goal is clamped).
         val_fraction: share of episodes held out for validation where a dataset has no
             held-out split of its own.
+        augment: training-time augmentation, the history and the goal drawn apart (off by
+            default; see :mod:`xembody.data.augment`). Validation samples are never augmented.
     """
 
     context: int = 5
@@ -53,6 +56,7 @@ class SamplingConfig:
     views: Literal["all", "wrist_only"] = "all"
     short_episodes: Literal["error", "skip", "keep"] = "error"
     val_fraction: float = 0.05
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
 
     def validate(self):
         if self.context < 0:

@@ -1,0 +1,116 @@
+"""Training-time image augmentation: the history and the goal drawn apart.
+
+Within one recorded trajectory the light and the camera mount never change, so a goal frame
+``g`` steps ahead differs from the observation only by the motion between them, and a distance
+head can learn "pixel difference = distance". At deployment the map was recorded on another
+run: a start 15 cm to the side, another light, and every node looks "far". Drawing one random
+shift and one colour change for the history (the same for all its frames, so the motion
+between them stays) and another for the goal teaches the model that those differences are not
+distance. The paper trains without augmentation; this is off unless configured.
+
+Only the goal is shifted (DrQ's random shift: pad by edge replication, crop back at a random
+offset). A small yaw or sideways offset of the camera moves the image by a few pixels; shifting
+the goal says "the same place, seen from a little aside", which changes neither the distance
+nor the actions, while shifting the history would stand for a turned robot whose waypoints (in
+its own frame) are then wrong. Written here in numpy on
+the uint8 sample because it runs in the sampler process per sample, seeded by the sample's own
+generator (so resume and DDP stay exact); torchvision's transforms would draw from the global
+torch RNG.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from xembody.config import ConfigError
+
+# ITU-R 601 luma weights, as torchvision's rgb_to_grayscale
+_LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+@dataclass
+class AugmentConfig:
+    """Per-sample augmentation of training images (never of validation samples).
+
+    Attributes:
+        domains: which datasets' samples are augmented: ``navigation`` (navigation and driving),
+            ``all``, or ``none`` (the default: the paper trains without augmentation).
+        goal_shift_px: the goal is shifted by up to this many pixels in x and y (uniform
+            integers); the history is not.
+        brightness, contrast, saturation: factors uniform in ``[1 - v, 1 + v]`` (0 =
+            unchanged), drawn once for the whole history and once for the goal; brightness
+            scales the pixels, contrast scales them about the image mean, saturation about the
+            grey image.
+    """
+
+    domains: Literal["none", "navigation", "all"] = "none"
+    goal_shift_px: int = 0
+    brightness: float = 0.0
+    contrast: float = 0.0
+    saturation: float = 0.0
+
+    def validate(self):
+        if self.goal_shift_px < 0:
+            raise ConfigError(f"goal_shift_px: must be >= 0 pixels, got {self.goal_shift_px}")
+        for name in ("brightness", "contrast", "saturation"):
+            value = getattr(self, name)
+            if not 0.0 <= value < 1.0:
+                raise ConfigError(f"{name}: must be in [0, 1), got {value}")
+
+    def applies_to(self, navigation: bool) -> bool:
+        """Whether samples of a navigation (or driving) or an arm dataset are augmented."""
+        return self.domains == "all" or (self.domains == "navigation" and navigation)
+
+
+def _shift(frames: np.ndarray, dy: int, dx: int, pad: int) -> np.ndarray:
+    """Shift uint8 ``[N, H, W, 3]`` by (dy, dx) pixels, repeating the edge into the gap."""
+    h, w = frames.shape[1:3]
+    padded = np.pad(frames, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    return padded[:, pad - dy:pad - dy + h, pad - dx:pad - dx + w]
+
+
+def _colour(frames: np.ndarray, brightness: float, contrast: float,
+            saturation: float) -> np.ndarray:
+    """Brightness, then contrast about each frame's mean grey, then saturation; uint8 out."""
+    x = frames.astype(np.float32) * brightness
+    grey = x @ _LUMA
+    mean = grey.mean(axis=(1, 2), keepdims=True)[..., None]
+    x = (x - mean) * contrast + mean
+    grey = (x @ _LUMA)[..., None]
+    x = (x - grey) * saturation + grey
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+
+
+def augment_group(frames: np.ndarray, config: AugmentConfig, rng: np.random.Generator,
+                  shift_px: int = 0) -> np.ndarray:
+    """One random shift (up to ``shift_px``) and colour change, alike for every frame.
+
+    Args:
+        frames: uint8 ``[N, H, W, 3]`` (a history, oldest first, or a single goal ``N = 1``).
+        config: the colour settings.
+        rng: the sample's generator; a fixed number of draws whatever the settings.
+        shift_px: the largest shift in x and y, in pixels.
+
+    Returns:
+        uint8 ``[N, H, W, 3]``.
+    """
+    s = shift_px
+    dy, dx = (int(v) for v in rng.integers(-s, s + 1, size=2))
+    factors = rng.uniform(-1.0, 1.0, size=3) * np.array(
+        [config.brightness, config.contrast, config.saturation]) + 1.0
+    out = _shift(frames, dy, dx, s) if s and (dy or dx) else frames
+    if np.any(factors != 1.0):
+        out = _colour(out, *factors)
+    return out
+
+
+def augment_sample(sample: dict[str, np.ndarray], config: AugmentConfig,
+                   rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The sample with its history (colour) and its goal (shift and colour) drawn apart."""
+    sample = dict(sample)
+    sample["obs"] = augment_group(sample["obs"], config, rng)
+    sample["goal"] = augment_group(sample["goal"][None], config, rng, config.goal_shift_px)[0]
+    return sample
