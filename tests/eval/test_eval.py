@@ -4,9 +4,11 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from xembody.eval.agents import AgentSpec
+from xembody.eval.mobile import RouteProgress
 from xembody.eval.report import write_report
 from xembody.eval.run import evaluate
 from xembody.eval.suites import EvalTask, suite_tasks
@@ -68,11 +70,25 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
                 "mobile_aloha/egg_pick", "mobile_aloha/egg_place"):
         cell = expert["tasks"][key]
         assert cell["success_rate"] == 1.0 and cell["collisions_per_episode"] == 0, key
+    assert all(expert["tasks"][t.key]["route_progress"] == 1.0 for t in nav)
     assert len(list((tmp_path / "maps").iterdir())) == 3
     assert (tmp_path / "videos/locobot_eval_hallway_seed100000.mp4").stat().st_size > 1000
     chance = evaluate(nav, AgentSpec("random"), 2, workers=2, image_size=32, out=tmp_path,
                       progress=False)
     assert all(c["successes"] == 0 for c in chance["tasks"].values())
+    assert all(0.0 <= c["route_progress"] < 0.5 for c in chance["tasks"].values())
     table = write_report([expert, chance], tmp_path, title="nav")
     md = Path(table["table"]).read_text()
-    assert "| expert |" in md and "| random |" in md and "egg_pick" in md
+    assert "| expert |" in md and "| random |" in md and "egg_pick" in md and "route 100%" in md
+
+
+def test_route_progress_counts_the_furthest_node_passed_in_order():
+    route = np.stack([np.linspace(0, 10, 11), np.zeros(11), np.zeros(11)], axis=1)  # 1 m apart
+    progress = RouteProgress(route, radius_m=0.5)
+    progress.update([0.2, 0.1, 0.0])
+    assert progress.value == 0.0
+    progress.update([3.0, 2.0, 0.0])  # 2 m beside the route: no node counts
+    assert progress.value == 0.0
+    progress.update([6.1, 0.3, 1.0])  # cut straight to node 6
+    progress.update([2.0, 0.0, 0.0])  # and back: the furthest stays
+    assert progress.value == pytest.approx(0.6)

@@ -45,6 +45,32 @@ class _Recorder:
         self.robot.reset()
 
 
+class RouteProgress:
+    """How far along the map's route the robot got, from its true pose (the simulator's).
+
+    ``value`` is the index of the furthest map node whose place the robot came within
+    ``radius_m`` of, over the last node's index: 1.0 at the goal, 0.0 for a robot that never
+    passed node 0's neighbourhood. A success rate of 0 says nothing of a policy that drives
+    half the route; this does. Nodes are taken in route order, so a robot that cuts a corner
+    still counts the nodes beyond it.
+    """
+
+    def __init__(self, poses: np.ndarray, radius_m: float = 0.5):
+        self.points = np.asarray(poses, dtype=np.float64)[:, :2]
+        self.radius_m = radius_m
+        self.furthest = 0
+
+    def update(self, pose) -> None:
+        near = np.flatnonzero(np.linalg.norm(self.points - np.asarray(pose)[:2], axis=1)
+                              <= self.radius_m)
+        if near.size:
+            self.furthest = max(self.furthest, int(near[-1]))
+
+    @property
+    def value(self) -> float:
+        return self.furthest / max(1, len(self.points) - 1)
+
+
 def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Path:
     """The evaluation map of (robot, scene), recorded on first use and reused afterwards."""
     from xembody.sim.navigation.record import record_map
@@ -86,7 +112,8 @@ def _parts(robot, spec, topomap, embodiment, seed):
 
 def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, image_size: int,
                        maps_dir: Path, record: bool) -> dict:
-    """One navigation run by the map; returns success, collisions, steps (and frames)."""
+    """One navigation run by the map; returns success, collisions, steps, route progress (see
+    :class:`RouteProgress`) and frames."""
     from xembody.deploy.navigator import TopologicalMap, run_navigation
     from xembody.sim.navigation.record import map_env
     from xembody.sim.robots import SimNavRobot
@@ -97,12 +124,20 @@ def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, 
     robot.reset(seed)
     navigator, controller = _parts(robot, spec, topomap, embodiment, seed)
     runner = _Recorder(robot, ["image"]) if record else robot
+    progress = RouteProgress(topomap.poses)
+    progress.update(robot.pose())
+
+    def moved_and_ended() -> bool:
+        progress.update(robot.pose())
+        return robot.ended
+
     run_navigation(runner, navigator, controller, max_steps=robot.env.max_steps,
-                   stop=lambda: robot.ended)
+                   stop=moved_and_ended)
     result = robot.result()
-    return {"success": bool(result["success"]), "collisions": int(result.get("collisions", 0)),
-            "steps": int(result["steps"]), "frames": runner.frames if record else [],
-            "fps": topomap.rate_hz}
+    success = bool(result["success"])
+    return {"success": success, "collisions": int(result.get("collisions", 0)),
+            "steps": int(result["steps"]), "progress": 1.0 if success else progress.value,
+            "frames": runner.frames if record else [], "fps": topomap.rate_hz}
 
 
 def egg_episode(spec: AgentSpec, seed: int, image_size: int, maps_dir: Path,

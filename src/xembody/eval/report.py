@@ -29,13 +29,17 @@ def markdown_table(results: list[dict]) -> str:
             cell = f"{100 * t['success_rate']:.0f}% [{100 * low:.0f}-{100 * high:.0f}]"
             if t["suite"] != "manipulation" or t["collisions_per_episode"] > 0:
                 cell += f", coll. {t['collisions_per_episode']:.2f}"
+            if "route_progress" in t:
+                cell += f", route {100 * t['route_progress']:.0f}%"
             cells.append(cell)
         mean = f"{100 * sum(rates) / len(rates):.0f}%" if rates else "-"
         lines.append(f"| {r['agent']} | " + " | ".join(cells) + f" | {mean} |")
     episodes = {t["episodes"] for r in results for t in r["tasks"].values()}
     lines.append("")
     lines.append(f"Success rate over {'/'.join(map(str, sorted(episodes)))} seeded episodes per "
-                 "cell, with its 95% Wilson interval; coll. = collision events per episode.")
+                 "cell, with its 95% Wilson interval; coll. = collision events per episode; "
+                 "route = mean share of the map's route driven (the furthest node passed "
+                 "within 0.5 m).")
     return "\n".join(lines)
 
 

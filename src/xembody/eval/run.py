@@ -167,7 +167,8 @@ def _phase_rows(tasks: tuple[EvalTask, ...], episodes: list[dict]):
 
 
 def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict]) -> dict:
-    """Per task: success rate with its 95% Wilson interval, collisions and steps per episode."""
+    """Per task: success rate with its 95% Wilson interval, collisions and steps per episode,
+    and for navigation the mean route progress (:class:`~xembody.eval.mobile.RouteProgress`)."""
     tasks, episodes = _phase_rows(tasks, episodes)
     by_task = defaultdict(list)
     for e in episodes:
@@ -184,6 +185,8 @@ def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict
             "ci95": [low, high],
             "collisions_per_episode": float(np.mean([r["collisions"] for r in rows])) if n else 0.0,
             "steps_per_episode": float(np.mean([r["steps"] for r in rows])) if n else 0.0,
+            **({"route_progress": float(np.mean([r["progress"] for r in rows]))}
+               if n and all("progress" in r for r in rows) else {}),
             "failed_seeds": [r["seed"] for r in rows if not r["success"]],
             "videos": [r["video"] for r in rows if "video" in r],
         }
