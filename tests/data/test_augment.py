@@ -4,13 +4,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+from tests.data.test_mixture import SAMPLING, SMALL, config
 
 from xembody.config import ConfigError, from_dict
 from xembody.data.augment import AugmentConfig, augment_group, augment_sample
 from xembody.data.mixture import Mixture
 from xembody.data.sampling import SamplingConfig
-
-from tests.data.test_mixture import SAMPLING, SMALL, config
 
 
 class FixedDraws:

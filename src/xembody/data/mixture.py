@@ -22,11 +22,11 @@ from typing import Literal
 import numpy as np
 
 from xembody.config import ConfigError, load_config
+from xembody.data.augment import augment_sample
 from xembody.data.episode import DataError
 from xembody.data.index import DatasetIndex
 from xembody.data.registry import get_spec
 from xembody.data.registry.spec import DOMAINS, DatasetSpec
-from xembody.data.augment import augment_sample
 from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 
 log = logging.getLogger(__name__)
