@@ -71,6 +71,12 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
         cell = expert["tasks"][key]
         assert cell["success_rate"] == 1.0 and cell["collisions_per_episode"] == 0, key
     assert all(expert["tasks"][t.key]["route_progress"] == 1.0 for t in nav)
+    trace = [json.loads(line) for line in
+             (tmp_path / "traces/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
+    nodes = len(json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"])
+    assert trace[0]["true_node"] <= 3 and trace[-1]["true_node"] >= nodes - 12  # start to goal radius
+    assert all(abs(row["node"] - row["true_node"]) <= 3 for row in trace)  # the oracle localizes
+    assert all(len(row["candidates"]) == len(row["distances"]) for row in trace)
     assert len(list((tmp_path / "maps").iterdir())) == 3
     assert (tmp_path / "videos/locobot_eval_hallway_seed100000.mp4").stat().st_size > 1000
     chance = evaluate(nav, AgentSpec("random"), 2, workers=2, image_size=32, out=tmp_path,

@@ -125,19 +125,44 @@ def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, 
     navigator, controller = _parts(robot, spec, topomap, embodiment, seed)
     runner = _Recorder(robot, ["image"]) if record else robot
     progress = RouteProgress(topomap.poses)
-    progress.update(robot.pose())
+    poses = [robot.pose()]
+    progress.update(poses[0])
 
     def moved_and_ended() -> bool:
-        progress.update(robot.pose())
+        poses.append(robot.pose())
+        progress.update(poses[-1])
         return robot.ended
 
-    run_navigation(runner, navigator, controller, max_steps=robot.env.max_steps,
-                   stop=moved_and_ended)
+    steps = run_navigation(runner, navigator, controller, max_steps=robot.env.max_steps,
+                           stop=moved_and_ended)
     result = robot.result()
     success = bool(result["success"])
     return {"success": success, "collisions": int(result.get("collisions", 0)),
             "steps": int(result["steps"]), "progress": 1.0 if success else progress.value,
+            "trace": navigation_trace(steps, poses, topomap.poses),
             "frames": runner.frames if record else [], "fps": topomap.rate_hz}
+
+
+def navigation_trace(steps, poses, map_poses: np.ndarray) -> list[dict]:
+    """One JSON-ready row per navigator step: what it decided next to where the robot was.
+
+    ``true_node`` is the map node nearest the robot's true pose, so ``node - true_node`` is the
+    localization error in nodes; ``distances`` are the predicted steps to ``candidates``.
+    """
+    map_xy = np.asarray(map_poses)[:, :2]
+    rows = []
+    for t, (step, pose) in enumerate(zip(steps, poses)):
+        pose = np.asarray(pose, dtype=float)
+        rows.append({
+            "t": t, "pose": [round(float(v), 4) for v in pose[:3]],
+            "true_node": int(np.argmin(np.linalg.norm(map_xy - pose[:2], axis=1))),
+            "node": int(step.node), "subgoal": int(step.subgoal),
+            "candidates": [int(c) for c in step.candidates],
+            "distances": [round(float(d), 3) for d in step.distances],
+            "reached": bool(step.reached),
+            "waypoint": [round(float(v), 4) for v in step.waypoint],
+        })
+    return rows
 
 
 def egg_episode(spec: AgentSpec, seed: int, image_size: int, maps_dir: Path,

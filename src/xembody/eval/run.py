@@ -6,12 +6,14 @@ used for training data (recording seeds count up from 0).
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from xembody.atomic import write_bytes_atomic
 from xembody.eval.agents import AgentSpec, build_agent
 from xembody.eval.suites import EvalTask, make_env
 from xembody.sim.expert_eval import wilson_interval
@@ -65,7 +67,7 @@ def _manipulation_episode(task: EvalTask, spec: AgentSpec, seed: int, image_size
 
 
 def _episode_job(job: tuple) -> dict:
-    task, spec, seed, image_size, video_dir, maps_dir = job
+    task, spec, seed, image_size, video_dir, maps_dir, trace_dir = job
     record = video_dir is not None
     if task.suite == "manipulation":
         result = _manipulation_episode(task, spec, seed, image_size, record)
@@ -80,6 +82,11 @@ def _episode_job(job: tuple) -> dict:
         result = egg_episode(spec, seed, image_size, Path(maps_dir), record)
     frames = result.pop("frames")
     fps = result.pop("fps")
+    trace = result.pop("trace", None)
+    if trace is not None and trace_dir is not None:
+        path = Path(trace_dir) / f"{task.embodiment}_{task.task}_seed{seed}.jsonl"
+        lines = "".join(json.dumps(row) + "\n" for row in trace)
+        result["trace"] = str(write_bytes_atomic(path, lines.encode()))
     if record and frames:
         from xembody.data.formats.video import write_video
 
@@ -103,8 +110,10 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
              out: Path | None = None, maps_dir: Path | None = None, progress: bool = True) -> dict:
     """Run ``episodes`` seeded episodes of every task with ``agent``; returns the results dict.
 
-    ``videos`` episodes per task are recorded to ``<out>/videos/`` (mp4). Navigation maps are
-    recorded once into ``maps_dir`` (default ``<out>/maps``) and reused.
+    ``videos`` episodes per task are recorded to ``<out>/videos/`` (mp4). Every navigation
+    episode writes its per-step navigator decisions to ``<out>/traces/<robot>_<scene>_seed<k>.jsonl``
+    (see :func:`~xembody.eval.mobile.navigation_trace`). Navigation maps are recorded once into
+    ``maps_dir`` (default ``<out>/maps``) and reused.
     """
     if maps_dir is None:
         maps_dir = (out or Path(".")) / "maps"
@@ -114,7 +123,9 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
     for task in tasks:
         for i in range(episodes):
             video_dir = str(out / "videos") if (out is not None and i < videos) else None
-            jobs.append((task, agent, seed_start + i, image_size, video_dir, str(maps_dir)))
+            trace_dir = str(out / "traces") if out is not None else None
+            jobs.append((task, agent, seed_start + i, image_size, video_dir, str(maps_dir),
+                         trace_dir))
     bar = None
     if progress:
         from tqdm import tqdm
