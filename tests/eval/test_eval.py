@@ -7,11 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from xembody.cli.main import main
 from xembody.eval.agents import AgentSpec
 from xembody.eval.mobile import RouteProgress
 from xembody.eval.report import write_report
 from xembody.eval.run import evaluate
-from xembody.eval.suites import EvalTask, suite_tasks
+from xembody.eval.suites import EvalTask, select_tasks, suite_tasks
 from xembody.sim.expert_eval import expert_success
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -57,6 +58,16 @@ def test_policy_agent_runs_a_checkpoint_in_closed_loop(tmp_path):
 def test_unknown_suite_is_named():
     with pytest.raises(ValueError, match="unknown suite 'kitchen'"):
         suite_tasks("kitchen")
+
+
+def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
+    nav = suite_tasks("navigation")
+    picked = select_tasks(nav, ["tello/eval_kitchen", "locobot/eval_hallway"])
+    assert [t.key for t in picked] == ["tello/eval_kitchen", "locobot/eval_hallway"]
+    assert select_tasks(nav, None) == nav
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--task", "locobot/hallway"])
+    err = capsys.readouterr().err
+    assert code == 1 and "'locobot/hallway'" in err and "locobot/eval_hallway" in err
 
 
 def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):

@@ -17,6 +17,8 @@ def register(subparsers) -> None:
                    help="policy (default, needs --checkpoint), or the expert / random references")
     p.add_argument("--suite", default="manipulation",
                    help="manipulation | navigation | mobile_manipulation | all (default manipulation)")
+    p.add_argument("--task", action="append", metavar="ROBOT/TASK",
+                   help="run only this task of the suite, e.g. locobot/eval_hallway (repeatable)")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per task (default 20)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--dataset", help="training dataset whose action units the policy uses "
@@ -34,7 +36,7 @@ def cmd_eval(args) -> int:
     from xembody.eval.agents import AgentSpec
     from xembody.eval.report import write_report
     from xembody.eval.run import EVAL_SEED_START, evaluate
-    from xembody.eval.suites import suite_tasks
+    from xembody.eval.suites import select_tasks, suite_tasks
 
     if args.agent == "policy" and not args.checkpoint:
         raise ConfigError("--checkpoint: required with --agent policy")
@@ -46,7 +48,10 @@ def cmd_eval(args) -> int:
             from xembody.deploy.policy import Policy
 
             image_size = Policy.from_pretrained(args.checkpoint).config.image_size
-    tasks = suite_tasks(args.suite)
+    try:
+        tasks = select_tasks(suite_tasks(args.suite), args.task)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     results = evaluate(tasks, spec, args.episodes, workers=args.workers, image_size=image_size,
                        videos=args.videos, out=args.out,
                        seed_start=EVAL_SEED_START if args.seed_start is None else args.seed_start)

@@ -51,6 +51,18 @@ def suite_tasks(name: str) -> tuple[EvalTask, ...]:
         raise ValueError(f"unknown suite '{name}'; suites: {sorted(SUITES) + ['all']}") from None
 
 
+def select_tasks(tasks: tuple[EvalTask, ...], keys: list[str] | None) -> tuple[EvalTask, ...]:
+    """The tasks named by ``keys`` (``robot/task``, as in the reports), in ``keys`` order;
+    all of ``tasks`` when ``keys`` is empty or None."""
+    if not keys:
+        return tasks
+    by_key = {t.key: t for t in tasks}
+    unknown = [k for k in keys if k not in by_key]
+    if unknown:
+        raise ValueError(f"--task: {unknown[0]!r} is not a task of this suite; tasks: {sorted(by_key)}")
+    return tuple(by_key[k] for k in dict.fromkeys(keys))
+
+
 def make_env(task: EvalTask, image_size: int):
     """The simulator environment of ``task``, rendering ``image_size`` px square images."""
     if task.suite == "manipulation":
