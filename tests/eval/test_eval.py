@@ -9,7 +9,7 @@ import pytest
 
 from xembody.cli.main import main
 from xembody.eval.agents import AgentSpec
-from xembody.eval.mobile import RouteProgress
+from xembody.eval.mobile import pose_to_node_distances, route_progress
 from xembody.eval.report import write_report
 from xembody.eval.run import evaluate
 from xembody.eval.suites import EvalTask, select_tasks, suite_tasks
@@ -101,11 +101,12 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
 
 def test_route_progress_counts_the_furthest_node_passed_in_order():
     route = np.stack([np.linspace(0, 10, 11), np.zeros(11), np.zeros(11)], axis=1)  # 1 m apart
-    progress = RouteProgress(route, radius_m=0.5)
-    progress.update([0.2, 0.1, 0.0])
-    assert progress.value == 0.0
-    progress.update([3.0, 2.0, 0.0])  # 2 m beside the route: no node counts
-    assert progress.value == 0.0
-    progress.update([6.1, 0.3, 1.0])  # cut straight to node 6
-    progress.update([2.0, 0.0, 0.0])  # and back: the furthest stays
-    assert progress.value == pytest.approx(0.6)
+    poses = [[0.2, 0.1, 0.0],
+             [3.0, 2.0, 0.0],   # 2 m beside the route: no node counts
+             [6.1, 0.3, 1.0],   # cut straight to node 6
+             [2.0, 0.0, 0.0]]   # and back: the furthest stays
+    to_nodes = pose_to_node_distances(poses, route)
+    assert to_nodes.shape == (4, 11) and to_nodes[1, 3] == pytest.approx(2.0)
+    assert route_progress(to_nodes[:1], radius_m=0.5) == 0.0
+    assert route_progress(to_nodes[:2], radius_m=0.5) == 0.0
+    assert route_progress(to_nodes, radius_m=0.5) == pytest.approx(0.6)

@@ -45,30 +45,24 @@ class _Recorder:
         self.robot.reset()
 
 
-class RouteProgress:
-    """How far along the map's route the robot got, from its true pose (the simulator's).
+def pose_to_node_distances(poses, map_poses) -> np.ndarray:
+    """float [T, N] metres from each of T robot poses (x, y, yaw) to each of N map nodes."""
+    xy = np.asarray(poses, dtype=np.float64)[:, None, :2]
+    return np.linalg.norm(xy - np.asarray(map_poses, dtype=np.float64)[None, :, :2], axis=-1)
 
-    ``value`` is the index of the furthest map node whose place the robot came within
-    ``radius_m`` of, over the last node's index: 1.0 at the goal, 0.0 for a robot that never
-    passed node 0's neighbourhood. A success rate of 0 says nothing of a policy that drives
-    half the route; this does. Nodes are taken in route order, so a robot that cuts a corner
-    still counts the nodes beyond it.
+
+def route_progress(to_nodes: np.ndarray, radius_m: float = 0.5) -> float:
+    """How far along the map's route the robot got, from :func:`pose_to_node_distances`.
+
+    The index of the furthest map node whose place the robot came within ``radius_m`` of, over
+    the last node's index: 1.0 at the goal, 0.0 for a robot that never passed node 0's
+    neighbourhood. A success rate of 0 says nothing of a policy that drives half the route;
+    this does. Nodes are taken in route order, so a robot that cuts a corner still counts the
+    nodes beyond it.
     """
-
-    def __init__(self, poses: np.ndarray, radius_m: float = 0.5):
-        self.points = np.asarray(poses, dtype=np.float64)[:, :2]
-        self.radius_m = radius_m
-        self.furthest = 0
-
-    def update(self, pose) -> None:
-        near = np.flatnonzero(np.linalg.norm(self.points - np.asarray(pose)[:2], axis=1)
-                              <= self.radius_m)
-        if near.size:
-            self.furthest = max(self.furthest, int(near[-1]))
-
-    @property
-    def value(self) -> float:
-        return self.furthest / max(1, len(self.points) - 1)
+    passed = np.flatnonzero((to_nodes <= radius_m).any(axis=0))
+    furthest = int(passed[-1]) if passed.size else 0
+    return furthest / max(1, to_nodes.shape[1] - 1)
 
 
 def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Path:
@@ -113,7 +107,7 @@ def _parts(robot, spec, topomap, embodiment, seed):
 def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, image_size: int,
                        maps_dir: Path, record: bool) -> dict:
     """One navigation run by the map; returns success, collisions, steps, route progress (see
-    :class:`RouteProgress`) and frames."""
+    :func:`route_progress`), the navigator trace and frames."""
     from xembody.deploy.navigator import TopologicalMap, run_navigation
     from xembody.sim.navigation.record import map_env
     from xembody.sim.robots import SimNavRobot
@@ -124,38 +118,36 @@ def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, 
     robot.reset(seed)
     navigator, controller = _parts(robot, spec, topomap, embodiment, seed)
     runner = _Recorder(robot, ["image"]) if record else robot
-    progress = RouteProgress(topomap.poses)
     poses = [robot.pose()]
-    progress.update(poses[0])
 
     def moved_and_ended() -> bool:
         poses.append(robot.pose())
-        progress.update(poses[-1])
         return robot.ended
 
     steps = run_navigation(runner, navigator, controller, max_steps=robot.env.max_steps,
                            stop=moved_and_ended)
     result = robot.result()
     success = bool(result["success"])
+    to_nodes = pose_to_node_distances(poses, topomap.poses)
     return {"success": success, "collisions": int(result.get("collisions", 0)),
-            "steps": int(result["steps"]), "progress": 1.0 if success else progress.value,
-            "trace": navigation_trace(steps, poses, topomap.poses),
+            "steps": int(result["steps"]), "progress": 1.0 if success else route_progress(to_nodes),
+            "trace": navigation_trace(steps, poses, to_nodes),
             "frames": runner.frames if record else [], "fps": topomap.rate_hz}
 
 
-def navigation_trace(steps, poses, map_poses: np.ndarray) -> list[dict]:
+def navigation_trace(steps, poses, to_nodes: np.ndarray) -> list[dict]:
     """One JSON-ready row per navigator step: what it decided next to where the robot was.
 
-    ``true_node`` is the map node nearest the robot's true pose, so ``node - true_node`` is the
-    localization error in nodes; ``distances`` are the predicted steps to ``candidates``.
+    ``poses`` are the true poses before each step, ``to_nodes`` their
+    :func:`pose_to_node_distances`. ``true_node`` is the map node nearest the robot, so
+    ``node - true_node`` is the localization error in nodes; ``distances`` are the predicted
+    steps to ``candidates``.
     """
-    map_xy = np.asarray(map_poses)[:, :2]
     rows = []
     for t, (step, pose) in enumerate(zip(steps, poses)):
-        pose = np.asarray(pose, dtype=float)
         rows.append({
             "t": t, "pose": [round(float(v), 4) for v in pose[:3]],
-            "true_node": int(np.argmin(np.linalg.norm(map_xy - pose[:2], axis=1))),
+            "true_node": int(np.argmin(to_nodes[t])),
             "node": int(step.node), "subgoal": int(step.subgoal),
             "candidates": [int(c) for c in step.candidates],
             "distances": [round(float(d), 3) for d in step.distances],

@@ -179,7 +179,7 @@ def _phase_rows(tasks: tuple[EvalTask, ...], episodes: list[dict]):
 
 def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict]) -> dict:
     """Per task: success rate with its 95% Wilson interval, collisions and steps per episode,
-    and for navigation the mean route progress (:class:`~xembody.eval.mobile.RouteProgress`)."""
+    and for navigation the mean route progress (:func:`~xembody.eval.mobile.route_progress`)."""
     tasks, episodes = _phase_rows(tasks, episodes)
     by_task = defaultdict(list)
     for e in episodes:
