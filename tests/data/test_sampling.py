@@ -123,10 +123,24 @@ def test_navigation_goal_range_applies_to_navigation_datasets_only(bridge):
     assert SamplingConfig().goal_range(navigation=True) == (20, 40)  # default: the paper's range
 
 
+def test_navigation_goal_range_may_start_at_zero_the_current_frame(bridge):
+    from tests.conftest import FIXTURES
+
+    gnm = DatasetIndex(get_spec("go_stanford"), FIXTURES / "gnm/go_stanford", use_cache=False)
+    cfg = SamplingConfig(context=1, chunk_size=4, navigation_goal_range=(0, 0),
+                         image_size=(16, 16), short_episodes="keep")
+    entry = gnm.entries["train"][0]
+    sample = draw_sample(gnm, entry, 3, np.random.default_rng(0), cfg)
+    assert sample["distance"] == 0 and sample["goal_index"] == 3
+    np.testing.assert_array_equal(sample["goal"], sample["obs"][-1])  # the goal IS the current frame
+    assert not sample["action_pad"].all()  # its actions are still trained
+    assert cfg.min_episode_length(navigation=True) == 2
+
+
 def test_bad_sampling_config_names_the_field():
     with pytest.raises(ConfigError, match="goal_min"):
         from_dict(SamplingConfig, {"goal_min": 10, "goal_max": 5})
-    with pytest.raises(ConfigError, match="navigation_goal_range: need 1 <= min <= max"):
+    with pytest.raises(ConfigError, match="navigation_goal_range: need 0 <= min <= max"):
         from_dict(SamplingConfig, {"navigation_goal_range": [5, 2]})
     with pytest.raises(ConfigError, match="views: expected one of"):
         from_dict(SamplingConfig, {"views": "left_eye"})

@@ -32,7 +32,11 @@ class SamplingConfig:
             everywhere. The topological navigator localizes on predicted distances and moves
             its subgoal on when one falls under its close threshold (NoMaD: 3 steps); a distance
             head trained on 20-40 step goals never predicts that, so a policy meant to navigate
-            by a map wants short goals here (GNM / NoMaD train distances up to 20).
+            by a map wants short goals here (GNM / NoMaD train distances 0-20). The minimum may
+            be 0 (the goal is the current frame, distance 0), as in GNM and NoMaD: it teaches
+            the head what "standing on the node" reads as. Actions are trained on those samples
+            too; the navigator never asks for waypoints to a node it already stands on, because
+            it moves its subgoal on once the predicted distance is under its close threshold.
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
         image_size: (height, width) of every image after the aspect-preserving resize.
         views: ``all`` (a camera drawn uniformly per sample among the spec's usable views) or
@@ -69,8 +73,8 @@ class SamplingConfig:
             )
         if self.navigation_goal_range is not None:
             lo, hi = self.navigation_goal_range
-            if not 1 <= lo <= hi:
-                raise ConfigError(f"navigation_goal_range: need 1 <= min <= max, got "
+            if not 0 <= lo <= hi:
+                raise ConfigError(f"navigation_goal_range: need 0 <= min <= max, got "
                                   f"{list(self.navigation_goal_range)}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
