@@ -54,6 +54,26 @@ def test_localizes_within_radius_in_one_batched_call(scripted):
         assert (call["obs"] == call["obs"][:1]).all()
 
 
+def test_node_stride_follows_every_kth_node_and_the_final_one(scripted):
+    state = {"pos": 9.0}
+    policy = scripted(distance_fn=route_distance(state, steps_per_node=1.0))
+    nav = TopologicalNavigator(policy, make_map(14), NavigatorConfig(dataset="nav", node_stride=3,
+                                                                     radius=2))
+    image = np.zeros((8, 8, 3), np.uint8)
+    first = nav.step(image)
+    np.testing.assert_array_equal(first.candidates, [0, 3, 6])  # map indices, 2 followed nodes out
+    assert list(distance_calls(policy)[0]["goal"][:, 0, 0, 0]) == [0, 3, 6]
+    steps = [nav.step(image) for _ in range(3)]
+    assert [s.node for s in steps] == [6, 6, 9]  # radius counts followed nodes: 0 -> 6 -> 9
+    assert steps[-1].subgoal == 12  # d(node 9) = 0 < 3: the next FOLLOWED node
+    assert policy.calls[-1]["goal"][0, 0, 0, 0] == 12  # waypoints are sampled towards node 12
+    np.testing.assert_array_equal(nav.step(image).candidates, [3, 6, 9, 12, 13])  # 13: the final
+    nav.reset(start_node=7)
+    assert (nav.node, nav.subgoal) == (6, 6)  # the last followed node at or before 7
+    with pytest.raises(ConfigError, match="node_stride"):
+        NavigatorConfig(dataset="nav", node_stride=0)
+
+
 def test_subgoal_advances_under_threshold_and_never_falls_back(scripted):
     state = {"pos": 3.0}
     policy = scripted(distance_fn=route_distance(state))

@@ -68,6 +68,21 @@ def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
     code = main(["eval", "--agent", "random", "--suite", "navigation", "--task", "locobot/hallway"])
     err = capsys.readouterr().err
     assert code == 1 and "'locobot/hallway'" in err and "locobot/eval_hallway" in err
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--node-stride", "0"])
+    assert code == 1 and "--node-stride: must be >= 1" in capsys.readouterr().err
+
+
+def test_expert_follows_a_sparser_map_with_node_stride(tmp_path):
+    hallway = (EvalTask("navigation", "eval_hallway", "locobot"),)
+    results = evaluate(hallway, AgentSpec("expert", node_stride=4), 1, image_size=32, out=tmp_path,
+                       progress=False)
+    assert results["tasks"]["locobot/eval_hallway"]["success_rate"] == 1.0
+    trace = [json.loads(line) for line in
+             (tmp_path / "traces/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
+    nodes = json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"]
+    followed = {row["subgoal"] for row in trace} | {c for row in trace for c in row["candidates"]}
+    assert followed <= set(range(0, len(nodes), 4)) | {len(nodes) - 1}
+    assert len(nodes) - 1 in followed  # it got to the final node
 
 
 def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):

@@ -21,8 +21,13 @@ it is kept only to score runs (how far along the route a robot got), the navigat
 
 The navigator's logic per step (defaults in :class:`NavigatorConfig`):
 
-1. **Distances in one call.** The candidate nodes are those within ``radius`` (NoMaD: 4) of the
-   localized node. The observation history is repeated once per candidate and the policy
+0. **Which nodes.** The navigator follows every ``node_stride``-th recorded node plus the final
+   one (default 1: every node of the 4 Hz map, as the paper records it). NoMaD saves one map
+   image per second (``create_topomap.py --dt 1.0``), so its radius of 4 nodes spans +-4 s of
+   route; on a 4 Hz map the same span takes ``node_stride=4``. Nodes, candidates and subgoals
+   are always reported as indices of the recorded map.
+1. **Distances in one call.** The candidate nodes are those within ``radius`` (NoMaD: 4)
+   followed nodes of the localized node. The observation history is repeated once per candidate and the policy
    predicts the temporal distance to every candidate image in ONE batched ``predict`` call.
 2. **Localization with hysteresis.** NoMaD jumps to the arg-min node every step, which flickers
    between neighbours when the robot stands still and the distances are noisy. Here the
@@ -198,7 +203,9 @@ class NavigatorConfig:
 
     Attributes:
         dataset: training dataset whose action units the waypoints use (e.g. ``go_stanford``).
-        radius: candidate nodes are those within this many nodes of the localized one (NoMaD 4).
+        radius: candidate nodes are those within this many followed nodes of the localized one
+            (NoMaD 4).
+        node_stride: follow every k-th recorded node (and the final one); 1 = every node.
         close_threshold: predicted steps under which the localized node counts as reached and
             the subgoal moves on; also the goal-reached threshold (NoMaD 3).
         num_samples: waypoint chunks sampled per step (NoMaD 8).
@@ -215,6 +222,7 @@ class NavigatorConfig:
 
     dataset: str
     radius: int = 4
+    node_stride: int = 1
     close_threshold: float = 3.0
     num_samples: int = 8
     waypoint_index: int = 2
@@ -225,7 +233,8 @@ class NavigatorConfig:
     seed: int | None = None
 
     def validate(self) -> None:
-        checks = [("radius", self.radius >= 1), ("close_threshold", self.close_threshold > 0),
+        checks = [("radius", self.radius >= 1), ("node_stride", self.node_stride >= 1),
+                  ("close_threshold", self.close_threshold > 0),
                   ("num_samples", self.num_samples >= 1),
                   ("waypoint_index", self.waypoint_index >= 0),
                   ("switch_margin", self.switch_margin >= 0),
@@ -289,7 +298,9 @@ class TopologicalNavigator:
                         "(e.g. [1, 20]) for map navigation", trained[0], trained[1],
                         config.close_threshold)
         transform = policy_transform(policy)
-        self._goals = np.asarray(transform(np.stack(topomap.images)))
+        last = len(topomap) - 1
+        self._nodes = np.unique(np.r_[np.arange(0, last, config.node_stride), last])
+        self._goals = np.asarray(transform(np.stack([topomap.images[i] for i in self._nodes])))
         self.history = FrameHistory(policy.config.num_frames, transform)
         self.reset()
 
@@ -297,13 +308,23 @@ class TopologicalNavigator:
     def final_node(self) -> int:
         return len(self.map) - 1
 
+    @property
+    def node(self) -> int:
+        """The localized node (an index of the recorded map)."""
+        return int(self._nodes[self._at])
+
+    @property
+    def subgoal(self) -> int:
+        """The node whose image the waypoints lead to (an index of the recorded map)."""
+        return int(self._nodes[self._sub])
+
     def reset(self, start_node: int = 0) -> None:
-        """Start a new run localized at ``start_node``."""
+        """Start a new run localized at ``start_node`` (or the last followed node before it)."""
         if not 0 <= start_node <= self.final_node:
             raise ValueError(f"start_node: {start_node} is not a node of a {len(self.map)}-node map")
         self.history.reset()
-        self.node = start_node
-        self.subgoal = start_node
+        # _at / _sub are positions in self._nodes, the followed nodes
+        self._at = self._sub = int(np.searchsorted(self._nodes, start_node, side="right")) - 1
         self.reached = False
         self._switch_streak = 0
         self._goal_streak = 0
@@ -323,22 +344,22 @@ class TopologicalNavigator:
         """
         cfg = self.config
         obs = self.history.push(image)
-        lo = max(0, self.node - cfg.radius)
-        hi = min(self.final_node, self.node + cfg.radius)
-        candidates = np.arange(lo, hi + 1)
+        last = len(self._nodes) - 1
+        lo, hi = max(0, self._at - cfg.radius), min(last, self._at + cfg.radius)
+        candidates = self._nodes[lo:hi + 1]
         batch = np.broadcast_to(obs, (len(candidates), *obs.shape))
         out = self.policy.predict(batch, self._goals[lo:hi + 1], dataset=cfg.dataset,
                                   num_samples=0)
         distances = np.asarray(out.distance, dtype=np.float64).reshape(len(candidates))
-        previous = self.node
-        self._localize(candidates, distances)
-        node_distance = distances[self.node - lo]
-        target = min(self.node + int(node_distance < cfg.close_threshold), self.final_node)
-        if self.node < previous:
-            self.subgoal = target
+        previous = self._at
+        self._localize(lo, distances)
+        node_distance = distances[self._at - lo]
+        target = min(self._at + int(node_distance < cfg.close_threshold), last)
+        if self._at < previous:
+            self._sub = target
         else:
-            self.subgoal = min(max(self.subgoal, target), self.node + 1, self.final_node)
-        final_distance = float(distances[-1]) if hi == self.final_node else None
+            self._sub = min(max(self._sub, target), self._at + 1, last)
+        final_distance = float(distances[-1]) if hi == last else None
         if final_distance is not None and final_distance < cfg.close_threshold:
             self._goal_streak += 1
         else:
@@ -352,18 +373,20 @@ class TopologicalNavigator:
                               distances=distances, final_distance=final_distance,
                               reached=self.reached, waypoint=waypoint, waypoints=waypoints)
 
-    def _localize(self, candidates: np.ndarray, distances: np.ndarray) -> None:
+    def _localize(self, lo: int, distances: np.ndarray) -> None:
+        """Move the localized node under the hysteresis rule; ``distances`` are those of the
+        followed nodes ``lo``, ``lo + 1``, ... (positions in ``self._nodes``)."""
         best = int(np.argmin(distances))
-        current = self.node - int(candidates[0])
+        current = self._at - lo
         wins = best != current and distances[current] - distances[best] >= self.config.switch_margin
         self._switch_streak = self._switch_streak + 1 if wins else 0
         if self._switch_streak >= self.config.switch_patience:
-            self.node = int(candidates[best])
+            self._at = lo + best
             self._switch_streak = 0
 
     def _waypoints(self, obs: np.ndarray) -> np.ndarray:
         cfg = self.config
-        out = self.policy.predict(obs[None], self._goals[self.subgoal][None], dataset=cfg.dataset,
+        out = self.policy.predict(obs[None], self._goals[self._sub][None], dataset=cfg.dataset,
                                   num_samples=cfg.num_samples, seed=self._seed())
         if out.waypoints is None:
             raise ConfigError(f"dataset: {cfg.dataset!r} is not a navigation dataset (the policy "

@@ -25,6 +25,8 @@ class AgentSpec:
             (default: ``sim_<embodiment>``, or the only manipulation dataset of the checkpoint).
         camera: the camera role the policy sees (``wrist`` for the paper's egocentric setup).
         n_execute: actions executed per predicted chunk (receding horizon).
+        node_stride: the navigator follows every k-th map node (see
+            :class:`~xembody.deploy.navigator.NavigatorConfig`).
         device: torch device of the policy.
     """
 
@@ -33,6 +35,7 @@ class AgentSpec:
     dataset: str | None = None
     camera: str = "wrist"
     n_execute: int = 4
+    node_stride: int = 1
     device: str = "cpu"
 
     @property
