@@ -17,8 +17,9 @@ from xembody.deploy.navigator import (
 from xembody.deploy.robot import BaseLimits, CameraInfo, RobotInfo, VelocityCommand
 
 
-def make_map(n: int) -> TopologicalMap:
-    return TopologicalMap(images=[node_image(i) for i in range(n)], camera="image")
+def make_map(n: int, rate_hz: float = 1.0) -> TopologicalMap:
+    """One node per second, so the navigator follows every node at its 1 s default."""
+    return TopologicalMap(images=[node_image(i) for i in range(n)], camera="image", rate_hz=rate_hz)
 
 
 def route_distance(state: dict, steps_per_node: float = 2.0, behind: float = 10.0):
@@ -54,11 +55,11 @@ def test_localizes_within_radius_in_one_batched_call(scripted):
         assert (call["obs"] == call["obs"][:1]).all()
 
 
-def test_node_stride_follows_every_kth_node_and_the_final_one(scripted):
+def test_node_spacing_follows_one_node_per_spacing_and_the_final_one(scripted):
     state = {"pos": 9.0}
     policy = scripted(distance_fn=route_distance(state, steps_per_node=1.0))
-    nav = TopologicalNavigator(policy, make_map(14), NavigatorConfig(dataset="nav", node_stride=3,
-                                                                     radius=2))
+    nav = TopologicalNavigator(policy, make_map(14, rate_hz=4.0),  # 0.75 s at 4 Hz: every 3rd
+                               NavigatorConfig(dataset="nav", node_spacing_s=0.75, radius=2))
     image = np.zeros((8, 8, 3), np.uint8)
     first = nav.step(image)
     np.testing.assert_array_equal(first.candidates, [0, 3, 6])  # map indices, 2 followed nodes out
@@ -70,8 +71,11 @@ def test_node_stride_follows_every_kth_node_and_the_final_one(scripted):
     np.testing.assert_array_equal(nav.step(image).candidates, [3, 6, 9, 12, 13])  # 13: the final
     nav.reset(start_node=7)
     assert (nav.node, nav.subgoal) == (6, 6)  # the last followed node at or before 7
-    with pytest.raises(ConfigError, match="node_stride"):
-        NavigatorConfig(dataset="nav", node_stride=0)
+    every = TopologicalNavigator(policy, make_map(14, rate_hz=4.0),
+                                 NavigatorConfig(dataset="nav", node_spacing_s=0))
+    np.testing.assert_array_equal(every.step(image).candidates, [0, 1, 2, 3, 4])
+    with pytest.raises(ConfigError, match="node_spacing_s"):
+        NavigatorConfig(dataset="nav", node_spacing_s=-1)
 
 
 def test_subgoal_advances_under_threshold_and_never_falls_back(scripted):
@@ -291,7 +295,7 @@ def test_real_checkpoint_through_navigator_and_runner(tiny_checkpoint):
     policy = Policy.from_pretrained(tiny_checkpoint)
     rng = np.random.default_rng(1)
     images = [rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for _ in range(4)]
-    nav = TopologicalNavigator(policy, TopologicalMap(images=images),
+    nav = TopologicalNavigator(policy, TopologicalMap(images=images, rate_hz=1.0),
                                NavigatorConfig(dataset="go_stanford", seed=0))
     frame = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
     step = nav.step(frame)

@@ -68,13 +68,13 @@ def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
     code = main(["eval", "--agent", "random", "--suite", "navigation", "--task", "locobot/hallway"])
     err = capsys.readouterr().err
     assert code == 1 and "'locobot/hallway'" in err and "locobot/eval_hallway" in err
-    code = main(["eval", "--agent", "random", "--suite", "navigation", "--node-stride", "0"])
-    assert code == 1 and "--node-stride: must be >= 1" in capsys.readouterr().err
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--node-spacing", "-1"])
+    assert code == 1 and "--node-spacing: must be >= 0 seconds" in capsys.readouterr().err
 
 
-def test_expert_follows_a_sparser_map_with_node_stride(tmp_path):
+def test_expert_follows_one_map_node_per_second_by_default(tmp_path):
     hallway = (EvalTask("navigation", "eval_hallway", "locobot"),)
-    results = evaluate(hallway, AgentSpec("expert", node_stride=4), 1, image_size=32, out=tmp_path,
+    results = evaluate(hallway, AgentSpec("expert"), 1, image_size=32, out=tmp_path,
                        progress=False)
     assert results["tasks"]["locobot/eval_hallway"]["success_rate"] == 1.0
     trace = [json.loads(line) for line in

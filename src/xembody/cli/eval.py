@@ -24,9 +24,9 @@ def register(subparsers) -> None:
     p.add_argument("--dataset", help="training dataset whose action units the policy uses "
                                      "(default sim_<embodiment>)")
     p.add_argument("--camera", default="wrist", help="camera role the policy sees (default wrist)")
-    p.add_argument("--node-stride", type=int, default=1, metavar="K",
-                   help="navigation: follow every K-th map node and the final one (default 1, "
-                        "every node of the 4 Hz map; 4 = NoMaD's one node per second)")
+    p.add_argument("--node-spacing", type=float, default=1.0, metavar="SECONDS",
+                   help="navigation: seconds of route between the map nodes the navigator "
+                        "follows (default 1.0, NoMaD's map spacing; 0 = every node of the 4 Hz map)")
     p.add_argument("--image-size", type=int, help="rendered image size (default: the model's)")
     p.add_argument("--videos", type=int, default=2, help="episodes per task saved as mp4 (default 2)")
     p.add_argument("--seed-start", type=int, help="first evaluation seed (default 100000)")
@@ -43,10 +43,10 @@ def cmd_eval(args) -> int:
 
     if args.agent == "policy" and not args.checkpoint:
         raise ConfigError("--checkpoint: required with --agent policy")
-    if args.node_stride < 1:
-        raise ConfigError(f"--node-stride: must be >= 1, got {args.node_stride}")
+    if not args.node_spacing >= 0:
+        raise ConfigError(f"--node-spacing: must be >= 0 seconds, got {args.node_spacing}")
     spec = AgentSpec(args.agent, checkpoint=args.checkpoint, dataset=args.dataset,
-                     camera=args.camera, node_stride=args.node_stride)
+                     camera=args.camera, node_spacing_s=args.node_spacing)
     image_size = args.image_size
     if image_size is None:
         image_size = 64

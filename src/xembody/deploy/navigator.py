@@ -21,11 +21,13 @@ it is kept only to score runs (how far along the route a robot got), the navigat
 
 The navigator's logic per step (defaults in :class:`NavigatorConfig`):
 
-0. **Which nodes.** The navigator follows every ``node_stride``-th recorded node plus the final
-   one (default 1: every node of the 4 Hz map, as the paper records it). NoMaD saves one map
+0. **Which nodes.** The navigator follows one recorded node per ``node_spacing_s`` seconds
+   plus the final one: every 4th node of a 4 Hz map at the default 1 s. NoMaD saves one map
    image per second (``create_topomap.py --dt 1.0``), so its radius of 4 nodes spans +-4 s of
-   route; on a 4 Hz map the same span takes ``node_stride=4``. Nodes, candidates and subgoals
-   are always reported as indices of the recorded map.
+   route; following every node of a 4 Hz map would shrink that to +-1 s, which a robot driving
+   at the map's speed leaves in 5 steps whenever one localization is missed. ``0`` follows
+   every node. Nodes, candidates and subgoals are always reported as indices of the recorded
+   map.
 1. **Distances in one call.** The candidate nodes are those within ``radius`` (NoMaD: 4)
    followed nodes of the localized node. The observation history is repeated once per candidate and the policy
    predicts the temporal distance to every candidate image in ONE batched ``predict`` call.
@@ -205,7 +207,9 @@ class NavigatorConfig:
         dataset: training dataset whose action units the waypoints use (e.g. ``go_stanford``).
         radius: candidate nodes are those within this many followed nodes of the localized one
             (NoMaD 4).
-        node_stride: follow every k-th recorded node (and the final one); 1 = every node.
+        node_spacing_s: seconds of route between followed nodes (NoMaD's map spacing, 1 s);
+            the navigator follows every ``round(node_spacing_s * rate_hz)``-th recorded node
+            and the final one. 0 follows every node.
         close_threshold: predicted steps under which the localized node counts as reached and
             the subgoal moves on; also the goal-reached threshold (NoMaD 3).
         num_samples: waypoint chunks sampled per step (NoMaD 8).
@@ -222,7 +226,7 @@ class NavigatorConfig:
 
     dataset: str
     radius: int = 4
-    node_stride: int = 1
+    node_spacing_s: float = 1.0
     close_threshold: float = 3.0
     num_samples: int = 8
     waypoint_index: int = 2
@@ -233,7 +237,7 @@ class NavigatorConfig:
     seed: int | None = None
 
     def validate(self) -> None:
-        checks = [("radius", self.radius >= 1), ("node_stride", self.node_stride >= 1),
+        checks = [("radius", self.radius >= 1), ("node_spacing_s", self.node_spacing_s >= 0),
                   ("close_threshold", self.close_threshold > 0),
                   ("num_samples", self.num_samples >= 1),
                   ("waypoint_index", self.waypoint_index >= 0),
@@ -299,7 +303,8 @@ class TopologicalNavigator:
                         config.close_threshold)
         transform = policy_transform(policy)
         last = len(topomap) - 1
-        self._nodes = np.unique(np.r_[np.arange(0, last, config.node_stride), last])
+        stride = max(1, round(config.node_spacing_s * topomap.rate_hz))
+        self._nodes = np.unique(np.r_[np.arange(0, last, stride), last])
         self._goals = np.asarray(transform(np.stack([topomap.images[i] for i in self._nodes])))
         self.history = FrameHistory(policy.config.num_frames, transform)
         self.reset()

@@ -25,8 +25,8 @@ class AgentSpec:
             (default: ``sim_<embodiment>``, or the only manipulation dataset of the checkpoint).
         camera: the camera role the policy sees (``wrist`` for the paper's egocentric setup).
         n_execute: actions executed per predicted chunk (receding horizon).
-        node_stride: the navigator follows every k-th map node (see
-            :class:`~xembody.deploy.navigator.NavigatorConfig`).
+        node_spacing_s: seconds of route between the map nodes the navigator follows (see
+            :class:`~xembody.deploy.navigator.NavigatorConfig`; 0 = every node).
         device: torch device of the policy.
     """
 
@@ -35,7 +35,7 @@ class AgentSpec:
     dataset: str | None = None
     camera: str = "wrist"
     n_execute: int = 4
-    node_stride: int = 1
+    node_spacing_s: float = 1.0
     device: str = "cpu"
 
     @property

@@ -97,7 +97,7 @@ def _parts(robot, spec, topomap, embodiment, seed):
     from xembody.sim.robots import base_limits
 
     policy, dataset = _navigation_policy(spec, robot, topomap, embodiment, seed)
-    config = NavigatorConfig(dataset=dataset, seed=seed, node_stride=spec.node_stride)
+    config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s)
     navigator = TopologicalNavigator(policy, topomap, config)
     controller = WaypointController(base_limits(robot.env.robot),
                                     dt=waypoint_dt(config.waypoint_index, topomap.rate_hz))
