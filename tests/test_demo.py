@@ -23,6 +23,6 @@ def test_quick_demo_runs_every_stage(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "## Closed-loop evaluation" in report and "| expert |" in report
     assert "route 100%" in report  # the expert drives the whole hallway route
-    assert (tmp_path / "eval/traces/locobot_eval_hallway_seed100000.jsonl").exists()
+    assert (tmp_path / "eval/traces/policy/locobot_eval_hallway_seed100000.jsonl").exists()
     assert json.loads((tmp_path / "results.json").read_text())["plan"]["train_steps"] == 30
     assert (tmp_path / "eval/manipulation.png").exists() and (tmp_path / "eval/navigation.png").exists()

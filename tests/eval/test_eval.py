@@ -78,7 +78,7 @@ def test_expert_follows_one_map_node_per_second_by_default(tmp_path):
                        progress=False)
     assert results["tasks"]["locobot/eval_hallway"]["success_rate"] == 1.0
     trace = [json.loads(line) for line in
-             (tmp_path / "traces/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
+             (tmp_path / "traces/expert/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
     nodes = json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"]
     followed = {row["subgoal"] for row in trace} | {c for row in trace for c in row["candidates"]}
     assert followed <= set(range(0, len(nodes), 4)) | {len(nodes) - 1}
@@ -98,7 +98,7 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
         assert cell["success_rate"] == 1.0 and cell["collisions_per_episode"] == 0, key
     assert all(expert["tasks"][t.key]["route_progress"] == 1.0 for t in nav)
     trace = [json.loads(line) for line in
-             (tmp_path / "traces/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
+             (tmp_path / "traces/expert/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
     nodes = len(json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"])
     assert trace[0]["true_node"] <= 3 and trace[-1]["true_node"] >= nodes - 12  # start to goal radius
     assert all(abs(row["node"] - row["true_node"]) <= 3 for row in trace)  # the oracle localizes

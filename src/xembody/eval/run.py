@@ -111,7 +111,9 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
     """Run ``episodes`` seeded episodes of every task with ``agent``; returns the results dict.
 
     ``videos`` episodes per task are recorded to ``<out>/videos/`` (mp4). Every navigation
-    episode writes its per-step navigator decisions to ``<out>/traces/<robot>_<scene>_seed<k>.jsonl``
+    episode writes its per-step navigator decisions to
+    ``<out>/traces/<agent kind>/<robot>_<scene>_seed<k>.jsonl``, one folder per agent kind, so
+    that the references evaluated into the same folder (as the demo does) keep the policy's
     (see :func:`~xembody.eval.mobile.navigation_trace`). Navigation maps are recorded once into
     ``maps_dir`` (default ``<out>/maps``) and reused.
     """
@@ -123,7 +125,7 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
     for task in tasks:
         for i in range(episodes):
             video_dir = str(out / "videos") if (out is not None and i < videos) else None
-            trace_dir = str(out / "traces") if out is not None else None
+            trace_dir = str(out / "traces" / agent.kind) if out is not None else None
             jobs.append((task, agent, seed_start + i, image_size, video_dir, str(maps_dir),
                          trace_dir))
     bar = None
