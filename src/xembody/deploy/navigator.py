@@ -29,8 +29,9 @@ The navigator's logic per step (defaults in :class:`NavigatorConfig`):
    every node. Nodes, candidates and subgoals are always reported as indices of the recorded
    map.
 1. **Distances in one call.** The candidate nodes are those within ``radius`` (NoMaD: 4)
-   followed nodes of the localized node. The observation history is repeated once per candidate and the policy
-   predicts the temporal distance to every candidate image in ONE batched ``predict`` call.
+   followed nodes of the localized node. The observation history is repeated once per
+   candidate and the policy predicts the temporal distance to every candidate image in ONE
+   batched ``predict`` call.
 2. **Localization with hysteresis.** NoMaD jumps to the arg-min node every step, which flickers
    between neighbours when the robot stands still and the distances are noisy. Here the
    localized node moves to the arg-min candidate only when that candidate is closer than the
