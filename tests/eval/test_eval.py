@@ -72,19 +72,6 @@ def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
     assert code == 1 and "--node-spacing: must be >= 0 seconds" in capsys.readouterr().err
 
 
-def test_expert_follows_one_map_node_per_second_by_default(tmp_path):
-    hallway = (EvalTask("navigation", "eval_hallway", "locobot"),)
-    results = evaluate(hallway, AgentSpec("expert"), 1, image_size=32, out=tmp_path,
-                       progress=False)
-    assert results["tasks"]["locobot/eval_hallway"]["success_rate"] == 1.0
-    trace = [json.loads(line) for line in
-             (tmp_path / "traces/expert/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
-    nodes = json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"]
-    followed = {row["subgoal"] for row in trace} | {c for row in trace for c in row["candidates"]}
-    assert followed <= set(range(0, len(nodes), 4)) | {len(nodes) - 1}
-    assert len(nodes) - 1 in followed  # it got to the final node
-
-
 def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
     """Expert (oracle distances/waypoints on the true pose) reaches every goal by the map;
     chance never does. Maps are recorded once and reused."""
@@ -103,6 +90,9 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
     assert trace[0]["true_node"] <= 3 and trace[-1]["true_node"] >= nodes - 12  # start to goal radius
     assert all(abs(row["node"] - row["true_node"]) <= 3 for row in trace)  # the oracle localizes
     assert all(len(row["candidates"]) == len(row["distances"]) for row in trace)
+    # the default follows one node per second of the 4 Hz map: every 4th and the final one
+    followed = {row["subgoal"] for row in trace} | {c for row in trace for c in row["candidates"]}
+    assert followed <= set(range(0, nodes, 4)) | {nodes - 1} and nodes - 1 in followed
     assert len(list((tmp_path / "maps").iterdir())) == 3
     assert (tmp_path / "videos/locobot_eval_hallway_seed100000.mp4").stat().st_size > 1000
     chance = evaluate(nav, AgentSpec("random"), 2, workers=2, image_size=32, out=tmp_path,

@@ -305,7 +305,7 @@ class TopologicalNavigator:
         transform = policy_transform(policy)
         last = len(topomap) - 1
         stride = max(1, round(config.node_spacing_s * topomap.rate_hz))
-        self._nodes = np.unique(np.r_[np.arange(0, last, stride), last])
+        self._nodes = np.append(np.arange(0, last, stride), last)  # map indices followed
         self._goals = np.asarray(transform(np.stack([topomap.images[i] for i in self._nodes])))
         self.history = FrameHistory(policy.config.num_frames, transform)
         self.reset()
