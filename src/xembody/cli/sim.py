@@ -22,6 +22,13 @@ def _positive(text: str) -> int:
     return value
 
 
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not value >= 0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return value
+
+
 def register(subparsers) -> None:
     from xembody.sim.manipulation.arms import EMBODIMENTS
     from xembody.sim.manipulation.tasks import TASKS
@@ -60,6 +67,10 @@ def register(subparsers) -> None:
                    help="car only: GPS fixes per second (default: one per 4 Hz step; 1 = the "
                         "BDD100K release's rate)")
     p.add_argument("--no-randomize", action="store_true", help="turn domain randomization off")
+    p.add_argument("--excursions", type=_non_negative, default=0.0, metavar="PER_SECOND",
+                   help="GNM robots only: the expert drifts off its path this often (per second "
+                        "of driving, e.g. 0.2) and steers back, so the data shows recoveries "
+                        "(DART-style; default 0)")
     p.add_argument("--keep-failures", action="store_true",
                    help="also keep episodes whose expert failed (flagged in episode_metadata)")
     p.add_argument("--episodes-per-shard", type=_positive, default=100,
@@ -159,6 +170,8 @@ def _record_arm(args):
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task}: arms do tabletop tasks {sorted(TASKS)}")
+    if args.excursions:
+        raise ValueError("--excursions: only the GNM robots' path follower makes them, not arms")
     size = args.image_size or 64
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
@@ -174,9 +187,14 @@ def _record_mobile(args):
     from xembody.sim.navigation.record import record_dataset
 
     size = args.image_size or 96
-    extra = {"gps_rate_hz": args.gps_rate_hz} if args.embodiment == "car" else {}
-    if args.gps_rate_hz is not None and args.embodiment != "car":
-        raise ValueError("--gps-rate-hz: only the car records GPS")
+    if args.embodiment == "car":
+        if args.excursions:
+            raise ValueError("--excursions: the car follows lanes and records none")
+        extra = {"gps_rate_hz": args.gps_rate_hz}
+    else:
+        if args.gps_rate_hz is not None:
+            raise ValueError("--gps-rate-hz: only the car records GPS")
+        extra = {"excursion_rate": args.excursions}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

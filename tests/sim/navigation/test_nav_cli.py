@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from xembody.cli.main import main
@@ -29,6 +30,27 @@ def test_cli_records_gnm_data_and_refuses_what_must_not_be_training_data(tmp_pat
     assert main(["sim", "record", "--embodiment", "locobot", "--task", "trail", "--episodes",
                  "1", "--out", str(tmp_path)]) == 1  # exists
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
+    args = ["sim", "record", "--task", "trail", "--episodes", "2", "--image-size", "24"]
+    assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "steady")]) == 0
+    assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "drift"),
+                 "--excursions", "1.0"]) == 0
+    info = json.loads((tmp_path / "drift" / "sim_jackal_trail" / "sim_info.json").read_text())
+    assert info["excursion_rate"] == 1.0
+    steady, drift = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "drift"))
+    # the same seeds and routes, driven another way
+    one, two = (r.read(r.splits()["train"][0]).steps["position"] for r in (steady, drift))
+    assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
+    for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
+                                    ("car", "road", "follows lanes")):
+        assert main(["sim", "record", "--embodiment", embodiment, "--task", task, "--episodes",
+                     "1", "--out", str(tmp_path / "bad"), "--excursions", "0.2"]) == 2
+        assert words in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*args, "--embodiment", "jackal", "--out", str(tmp_path), "--excursions", "-1"])
+    assert "--excursions: expected a number >= 0" in capsys.readouterr().err
 
 
 def test_cli_record_map_and_expert(tmp_path, capsys):

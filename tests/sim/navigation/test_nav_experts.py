@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from xembody.sim.gallery import navigation_pairs
+from xembody.sim.navigation.env import NavigationEnv
 from xembody.sim.navigation.expert import expert_success
+from xembody.sim.navigation.robots import get_robot
 
 QUICK = [("locobot", "indoor"), ("jackal", "sidewalk"), ("go1", "offroad"), ("jackal", "trail"),
          ("car", "road"), ("tello", "eval_hallway"), ("go1", "eval_kitchen"),
@@ -26,3 +29,39 @@ def test_expert_solves_three_seeds_per_scene_family(embodiment, scene):
 def test_expert_solves_95_percent_of_20_seeds(embodiment, scene):
     row = expert_success(embodiment, scene, 20)
     assert row["successes"] >= 19, row
+
+
+
+def _drive(env, seed: int, excursion_rate: float):
+    """The expert's run of ``seed``: distances (m) from the planned path at every step, the
+    yaw rates it commanded (rad/s), and whether it reached the goal without a collision."""
+    env.reset(seed=seed)
+    expert = env.make_expert(excursion_rate=excursion_rate)
+    off_path, yaw_rates, info = [], [], {}
+    while not expert.done and env.steps < env.max_steps:
+        forward, lateral, yaw_rate = expert.command()  # what act() sends, kept for the test
+        _, _, _, _, info = env.step(expert.robot.raw_action(forward, yaw_rate, lateral))
+        yaw_rates.append(yaw_rate)
+        off_path.append(np.linalg.norm(env.path - env.pose()[:2], axis=1).min())
+    return np.array(off_path), np.array(yaw_rates), info["is_success"] and info["collisions"] == 0
+
+
+def test_excursions_leave_the_path_and_steer_back():
+    env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
+    try:
+        runs = {rate: [_drive(env, seed, rate) for seed in range(6)] for rate in (0.0, 0.5)}
+        with pytest.raises(ValueError, match="excursion_rate: must be >= 0"):
+            env.make_expert(excursion_rate=-1.0)
+    finally:
+        env.close()
+    steady = np.concatenate([off for off, _, _ in runs[0.0]])
+    drifting = np.concatenate([off for off, _, _ in runs[0.5]])
+    # measured over 60 seeds: without excursions 90% of steps are within 5 cm of the path
+    assert np.percentile(steady, 90) < 0.08 and np.percentile(drifting, 90) > 0.12
+    assert all(ok for _, _, ok in runs[0.0]) and sum(ok for _, _, ok in runs[0.5]) >= 4
+    # ... and back: the last second of every successful run is on the path again
+    assert all(off[-4:].max() < 0.2 for off, _, ok in runs[0.5] if ok)
+    # an excursion holds 30-60% of the yaw-rate limit; pursuit rarely asks for that much
+    limit = get_robot("locobot").max_angular
+    held = np.concatenate([np.abs(w) for _, w, _ in runs[0.5]]) / limit
+    assert np.mean((held >= 0.3 - 1e-9) & (held <= 0.6 + 1e-9)) > 0.1

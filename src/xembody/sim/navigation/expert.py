@@ -11,6 +11,13 @@ jitters), and turning on the spot where the path doubles back (robots that can).
 
 The steering rule is pure pursuit: aim at the point ``lookahead`` metres further along the
 path and drive the circular arc through it, curvature ``2 sin(alpha) / lookahead``.
+
+Optional excursions (``excursion_rate``) make recovery data, the idea of DART (Laskey et al.,
+2017): now and then the operator holds a turn for a second, drifting off the path, and pure
+pursuit then steers back. A policy trained only on a driver who never leaves the path has never
+seen the view from beside it, and that is where its own small errors take it. The drift is in
+the data as driven (GNM labels are the poses that followed), like the swerves of real
+teleoperation.
 """
 
 from __future__ import annotations
@@ -36,13 +43,17 @@ class PathFollower:
         noise: scale of the operator noise (0: a perfect driver).
         stop_distance: the expert is ``done`` this close to the path's end (default: a third of
             the robot's goal radius).
+        excursion_rate: excursions per second of driving (Poisson; 0: none). Each holds a yaw
+            rate of 30-60% of the robot's limit, either way, for 0.5-1.5 s (module docstring).
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
     """
 
     def __init__(self, env, path: np.ndarray, rng: np.random.Generator, *,
                  speed: float | None = None, noise: float = 1.0,
-                 stop_distance: float | None = None):
+                 stop_distance: float | None = None, excursion_rate: float = 0.0):
+        if excursion_rate < 0:
+            raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
         robot = env.robot
         self.env = env
         self.robot = robot
@@ -59,6 +70,8 @@ class PathFollower:
         self.index = 0
         self.done = len(self.path) < 2
         self._ou = np.zeros(3)
+        self.excursion_rate = excursion_rate
+        self._excursion = (0, 0.0)  # (control steps left, yaw rate rad/s)
 
     def _speed_profile(self) -> np.ndarray:
         """Speed limit (m/s) at each path point: curvature, braking for bends and the goal."""
@@ -116,6 +129,9 @@ class PathFollower:
         speed = min(speed, max(0.15 * self.speed, 1.2 * remaining))
         self._ou += -0.3 * self._ou + self.rng.normal(0.0, 0.35, 3)
         noise = self.noise * self._ou
+        excursion = self._excursion_yaw_rate(self.s[-1] - self.s[self.index])
+        if excursion is not None:
+            return speed * max(0.3, math.cos(alpha)), 0.0, excursion
         if robot.kind != "ackermann" and abs(alpha) > 0.9:
             # doubling back: turn on the spot (a car never has to on its lanes)
             yaw_rate = float(np.clip(2.0 * alpha, -0.7 * robot.max_angular, 0.7 * robot.max_angular))
@@ -125,6 +141,24 @@ class PathFollower:
         yaw_rate = forward * curvature + 0.04 * robot.max_angular * noise[1]
         lateral = 0.08 * robot.max_lateral * noise[2]
         return forward, lateral, float(np.clip(yaw_rate, -robot.max_angular, robot.max_angular))
+
+    def _excursion_yaw_rate(self, path_left_m: float) -> float | None:
+        """The yaw rate of the excursion under way (None when there is none); may start one,
+        except in the last 3 s of the path, so that every run ends on it. Draws from the
+        expert's stream only when excursions are on, so that recordings without them stay as
+        they were."""
+        if self.excursion_rate <= 0:
+            return None
+        steps, yaw_rate = self._excursion
+        if (steps == 0 and path_left_m > 3.0 * self.speed
+                and self.rng.random() < self.excursion_rate * self.dt):
+            steps = max(1, int(round(self.rng.uniform(0.5, 1.5) / self.dt)))
+            yaw_rate = float(self.rng.choice([-1.0, 1.0]) * self.rng.uniform(0.3, 0.6)
+                             * self.robot.max_angular)
+        if steps == 0:
+            return None
+        self._excursion = (steps - 1, yaw_rate)
+        return yaw_rate
 
     def act(self) -> np.ndarray:
         """The next raw action (the robot's own convention), float32."""

@@ -78,6 +78,7 @@ class NavRecordConfig:
     task: str  # the scene (named ``task`` like the arm recordings' config)
     image_size: tuple[int, int] = (96, 96)
     randomize: bool = True
+    excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
 
     def make_env(self):
         from xembody.sim.navigation.env import NavigationEnv
@@ -86,18 +87,19 @@ class NavRecordConfig:
                              randomize=self.randomize, terminate_on_success=False)
 
     def record(self, env, seed: int) -> dict:
-        return record_trajectory(env, seed)
+        return record_trajectory(env, seed, excursion_rate=self.excursion_rate)
 
 
-def record_trajectory(env, seed: int) -> dict:
-    """Run the expert of episode ``seed``; its 4 Hz frames and true poses.
+def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0) -> dict:
+    """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second, see
+    :mod:`.expert`); its 4 Hz frames and true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
     "images": uint8 [T, H, W, 3], "episode_metadata": {seed, success, collisions,
     length_m, layout_seed}}``; ``success`` = the goal was reached without a collision.
     """
     obs, info = env.reset(seed=seed)
-    expert = env.make_expert()
+    expert = env.make_expert(excursion_rate=excursion_rate)
     images, poses, speeds = [obs["image"]], [info["pose"]], [0.0]
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
@@ -125,7 +127,7 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
     return {"format": "xembody-sim-navigation", "embodiment": config.embodiment,
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
-            "seed_start": seed_start, "keep_failures": keep_failures,
+            "excursion_rate": config.excursion_rate, "seed_start": seed_start, "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
 
@@ -161,16 +163,19 @@ def _record_into(stage: Path, name: str, config: NavRecordConfig, episodes: int,
 def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str | Path, *,
                        workers: int = 1, seed_start: int = 0,
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
-                       keep_failures: bool = False, overwrite: bool = False,
-                       progress: bool = True) -> Path:
+                       excursion_rate: float = 0.0, keep_failures: bool = False,
+                       overwrite: bool = False, progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
-    module docstring); returns the dataset folder."""
+    module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
+    data, see :mod:`.expert`); returns the dataset folder."""
     from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
 
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
-    config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize)
+    if excursion_rate < 0:
+        raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
+    config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
