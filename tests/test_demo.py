@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from xembody.demo import run_demo
+from xembody.demo import QUICK, _check_excursions, run_demo
 
 
 @pytest.mark.slow
@@ -26,3 +26,16 @@ def test_quick_demo_runs_every_stage(tmp_path):
     assert (tmp_path / "eval/traces/policy/locobot_eval_hallway_seed100000.jsonl").exists()
     assert json.loads((tmp_path / "results.json").read_text())["plan"]["train_steps"] == 30
     assert (tmp_path / "eval/manipulation.png").exists() and (tmp_path / "eval/navigation.png").exists()
+    info = json.loads((tmp_path / "data/sim_locobot_indoor/sim_info.json").read_text())
+    assert info["excursion_rate"] == QUICK.nav_excursion_rate > 0  # recovery data
+
+
+def test_a_navigation_dataset_recorded_another_way_is_refused(tmp_path):
+    (tmp_path / "sim_info.json").write_text(json.dumps({"excursion_rate": 0.0}))
+    _check_excursions(tmp_path, 0.0)
+    with pytest.raises(ValueError, match=r"sim_info.json: 'excursion_rate' is 0.0, this demo "
+                                         r"records 0.2; delete"):
+        _check_excursions(tmp_path, 0.2)
+    (tmp_path / "sim_info.json").write_text(json.dumps({}))  # recorded before excursions
+    with pytest.raises(ValueError, match="'excursion_rate' is 0.0"):
+        _check_excursions(tmp_path, 0.2)

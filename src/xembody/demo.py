@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -39,6 +40,9 @@ class DemoPlan:
     manipulation_share: float = 0.5
     workers: int = 2
     image_size: int = 64
+    # the LoCoBot expert drifts off its path about once per 5 s and steers back (recovery
+    # data, see xembody.sim.navigation.expert); measured in docs/eval.md
+    nav_excursion_rate: float = 0.2
 
 
 FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=2000,
@@ -63,7 +67,9 @@ def _record(plan: DemoPlan, data: Path) -> list[dict]:
     nav = data / "sim_locobot_indoor"
     if not nav.exists():
         record_gnm_dataset("locobot", "indoor", plan.nav_trajectories, data,
-                           workers=plan.workers, image_size=size)
+                           workers=plan.workers, image_size=size,
+                           excursion_rate=plan.nav_excursion_rate)
+    _check_excursions(nav, plan.nav_excursion_rate)
     datasets.append({"spec": "sim_locobot", "name": "sim_locobot_indoor",
                      "path": str(nav.relative_to(data))})
     if plan.car_clips:
@@ -73,6 +79,17 @@ def _record(plan: DemoPlan, data: Path) -> list[dict]:
         datasets.append({"spec": "sim_car", "name": "sim_car_road",
                          "path": str(car.relative_to(data))})
     return datasets
+
+
+def _check_excursions(dataset: Path, rate: float) -> None:
+    """Refuse a navigation dataset left by an earlier demo that recorded another way."""
+    from xembody.sim.navigation.record import SIM_INFO
+
+    info = json.loads((dataset / SIM_INFO).read_text())
+    if info.get("excursion_rate", 0.0) != rate:
+        raise ValueError(f"{dataset / SIM_INFO}: 'excursion_rate' is "
+                         f"{info.get('excursion_rate', 0.0)}, this demo records {rate}; delete "
+                         f"{dataset} (or use another --out) to record it again")
 
 
 def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
@@ -86,10 +103,10 @@ def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
     (configs / "mixture.yaml").write_text(yaml.safe_dump(mixture, sort_keys=False))
     train = {
         "data": {"mixture": "mixture.yaml", "num_workers": 1,
-                 # Arm goals 20-40 steps ahead (the paper); navigation goals 1-20 (GNM /
-                 # NoMaD), so the distance head learns the short distances the topological
-                 # navigator localizes with.
-                 "sampling": {"goal_min": 20, "goal_max": 40, "navigation_goal_range": [1, 20],
+                 # Arm goals 20-40 steps ahead (the paper); navigation goals 0-20 (GNM /
+                 # NoMaD's min_dist_cat 0), so the distance head learns the short distances
+                 # the topological navigator localizes with, down to "standing on the node".
+                 "sampling": {"goal_min": 20, "goal_max": 40, "navigation_goal_range": [0, 20],
                               "goal_mask_prob": 0.25, "views": "wrist_only",
                               "short_episodes": "keep"}},
         "preset": "cpu-small", "model": {"noise_draws": 4}, "steps": plan.train_steps,
