@@ -300,7 +300,7 @@ class TopologicalNavigator:
             log.warning("the policy's distance head was trained on goals %d-%d steps ahead, so "
                         "it will hardly predict a distance under close_threshold=%.3g and the "
                         "subgoal may never move on; train with sampling.navigation_goal_range "
-                        "(e.g. [1, 20]) for map navigation", trained[0], trained[1],
+                        "(e.g. [0, 20]) for map navigation", trained[0], trained[1],
                         config.close_threshold)
         transform = policy_transform(policy)
         last = len(topomap) - 1
