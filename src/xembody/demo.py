@@ -85,11 +85,11 @@ def _check_excursions(dataset: Path, rate: float) -> None:
     """Refuse a navigation dataset left by an earlier demo that recorded another way."""
     from xembody.sim.navigation.record import SIM_INFO
 
-    info = json.loads((dataset / SIM_INFO).read_text())
-    if info.get("excursion_rate", 0.0) != rate:
-        raise ValueError(f"{dataset / SIM_INFO}: 'excursion_rate' is "
-                         f"{info.get('excursion_rate', 0.0)}, this demo records {rate}; delete "
-                         f"{dataset} (or use another --out) to record it again")
+    recorded = json.loads((dataset / SIM_INFO).read_text()).get("excursion_rate", 0.0)
+    if recorded != rate:
+        raise ValueError(f"{dataset / SIM_INFO}: 'excursion_rate' is {recorded}, this demo "
+                         f"records {rate}; delete {dataset} (or use another --out) to record "
+                         "it again")
 
 
 def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:

@@ -80,6 +80,11 @@ class NavRecordConfig:
     randomize: bool = True
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
 
+    def __post_init__(self):
+        # here, not only in the expert, so that a bad rate fails before any worker starts
+        if not self.excursion_rate >= 0:
+            raise ValueError(f"excursion_rate: must be >= 0 per second, got {self.excursion_rate}")
+
     def make_env(self):
         from xembody.sim.navigation.env import NavigationEnv
 
@@ -127,7 +132,8 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
     return {"format": "xembody-sim-navigation", "embodiment": config.embodiment,
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
-            "excursion_rate": config.excursion_rate, "seed_start": seed_start, "keep_failures": keep_failures,
+            "excursion_rate": config.excursion_rate, "seed_start": seed_start,
+            "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
 
@@ -173,8 +179,6 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
-    if excursion_rate < 0:
-        raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
