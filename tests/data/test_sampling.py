@@ -137,10 +137,58 @@ def test_navigation_goal_range_may_start_at_zero_the_current_frame(bridge):
     assert cfg.min_episode_length(navigation=True) == 2
 
 
+def test_far_goals_are_frames_beyond_the_range_labelled_its_maximum(bridge):
+    from tests.conftest import FIXTURES
+
+    gnm = DatasetIndex(get_spec("go_stanford"), FIXTURES / "gnm/go_stanford", use_cache=False)
+    cfg = SamplingConfig(context=1, chunk_size=4, navigation_goal_range=(0, 3),
+                         navigation_far_goal_prob=0.5, image_size=(16, 16), short_episodes="keep")
+    entry = gnm.entries["train"][0]  # 24 frames
+    episode = gnm.episode(entry)
+    t = 10
+    samples = [draw_sample(gnm, entry, t, np.random.default_rng(i), cfg) for i in range(200)]
+    far = [s for s in samples if abs(int(s["goal_index"]) - t) > 3]
+    near = [s for s in samples if abs(int(s["goal_index"]) - t) <= 3]
+    assert 70 <= len(far) <= 130  # about half
+    sides = {int(np.sign(int(s["goal_index"]) - t)) for s in far}
+    assert sides == {-1, 1}  # frames before and after t
+    offsets = {int(s["goal_index"]) - t for s in far}
+    assert min(offsets) == -10 and max(offsets) == 13  # every far frame of the episode: 0..6, 14..23
+    assert offsets.isdisjoint(range(-3, 4))
+    for s in far:
+        assert s["distance"] == 3  # the range's maximum: "at least this far"
+        assert not s["goal_mask"]  # shown, or the label teaches nothing
+        assert s["action_pad"].all()  # the actions do not lead to that goal
+    frame = preprocess_image(episode.camera(entry.cameras[0]).decode_many([int(far[0]["goal_index"])])[0],
+                             (16, 16))
+    np.testing.assert_array_equal(far[0]["goal"], frame)
+    for s in near:
+        assert s["distance"] == s["goal_index"] - t and 0 <= s["distance"] <= 3
+        assert not s["action_pad"].all()
+
+    # an episode with no frame more than 3 steps from t gets ordinary goals
+    short = SamplingConfig(context=1, chunk_size=4, navigation_goal_range=(0, 12),
+                           navigation_far_goal_prob=0.9, image_size=(16, 16), short_episodes="keep")
+    small = gnm.entries["train"][1]  # 13 frames: none more than 12 steps from t = 6
+    for i in range(20):
+        s = draw_sample(gnm, small, 6, np.random.default_rng(i), short)
+        assert s["distance"] == s["goal_index"] - 6 >= 0
+
+    # arms never get far goals
+    arm_entry = bridge.entries["train"][0]
+    arm_cfg = SamplingConfig(context=1, chunk_size=4, goal_min=1, goal_max=2,
+                             navigation_far_goal_prob=0.9, image_size=(16, 16), short_episodes="keep")
+    for i in range(20):
+        s = draw_sample(bridge, arm_entry, 3, np.random.default_rng(i), arm_cfg)
+        assert s["distance"] in (1, 2) and s["goal_index"] == 3 + s["distance"]
+
+
 def test_bad_sampling_config_names_the_field():
     with pytest.raises(ConfigError, match="goal_min"):
         from_dict(SamplingConfig, {"goal_min": 10, "goal_max": 5})
     with pytest.raises(ConfigError, match="navigation_goal_range: need 0 <= min <= max"):
         from_dict(SamplingConfig, {"navigation_goal_range": [5, 2]})
+    with pytest.raises(ConfigError, match="navigation_far_goal_prob: must be in"):
+        from_dict(SamplingConfig, {"navigation_far_goal_prob": 1.0})
     with pytest.raises(ConfigError, match="views: expected one of"):
         from_dict(SamplingConfig, {"views": "left_eye"})

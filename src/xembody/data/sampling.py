@@ -37,6 +37,17 @@ class SamplingConfig:
             the head what "standing on the node" reads as. Actions are trained on those samples
             too; the navigator never asks for waypoints to a node it already stands on, because
             it moves its subgoal on once the predicted distance is under its close threshold.
+        navigation_far_goal_prob: share of navigation (and driving) samples whose goal is a
+            frame of the same episode MORE than the goal range's maximum M steps away, before
+            or after t, labelled distance M, with the goal shown and no action loss (their
+            ``action_pad`` is all True: the actions do not lead to that goal). Without them the
+            distance head never sees a pair further apart than M, so what it reads for a far
+            node is arbitrary: along a corridor it read 5-8 steps to nodes 35-59 behind the
+            robot, and the navigator's window never caught up. NoMaD and ViNT label their
+            negatives (a goal from another trajectory) M the same way; here they come from the
+            same episode, the look-alike views a map's neighbours are. An episode with no
+            frame that far gives an ordinary goal. 0 (the default) draws nothing extra from
+            the generator, so existing sample streams are unchanged.
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
         image_size: (height, width) of every image after the aspect-preserving resize.
         views: ``all`` (a camera drawn uniformly per sample among the spec's usable views) or
@@ -55,6 +66,7 @@ class SamplingConfig:
     goal_min: int = 20
     goal_max: int = 40
     navigation_goal_range: tuple[int, int] | None = None
+    navigation_far_goal_prob: float = 0.0
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
     views: Literal["all", "wrist_only"] = "all"
@@ -76,6 +88,9 @@ class SamplingConfig:
             if not 0 <= lo <= hi:
                 raise ConfigError(f"navigation_goal_range: need 0 <= min <= max, got "
                                   f"{list(self.navigation_goal_range)}")
+        if not 0.0 <= self.navigation_far_goal_prob < 1.0:
+            raise ConfigError(f"navigation_far_goal_prob: must be in [0, 1), got "
+                              f"{self.navigation_far_goal_prob}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
         if min(self.image_size) < 8:
@@ -128,8 +143,15 @@ def draw_sample(
     offset = int(rng.integers(goal_min, goal_max + 1))
     goal_index = min(t + offset, entry.length - 1)
     goal_mask = bool(rng.random() < config.goal_mask_prob)
-
+    distance = goal_index - t
     raw, pad = entry.actions.chunk(t, config.chunk_size)
+    if (index.spec.is_navigation and config.navigation_far_goal_prob > 0
+            and rng.random() < config.navigation_far_goal_prob):
+        far = _far_goal(t, entry.length, goal_max, rng)
+        if far is not None:
+            goal_index, distance, goal_mask = far, goal_max, False
+            pad = np.ones_like(pad)
+
     frames_wanted = history_indices(t, config.context) + [goal_index]
     episode = index.episode(entry)
     unique = sorted(set(frames_wanted))
@@ -141,8 +163,19 @@ def draw_sample(
         "goal_mask": np.bool_(goal_mask),
         "actions": index.stats.normalize(raw),
         "action_pad": pad,
-        "distance": np.float32(goal_index - t),
+        "distance": np.float32(distance),
         "camera_id": np.int64([c.key for c in index.spec.cameras].index(camera)),
         "t": np.int64(t),
         "goal_index": np.int64(goal_index),
     }
+
+
+def _far_goal(t: int, length: int, max_steps: int, rng: np.random.Generator) -> int | None:
+    """A frame index more than ``max_steps`` from ``t`` (either side), uniform over those of
+    an episode of ``length`` frames; None when the episode has none."""
+    before = max(0, t - max_steps)          # frames 0 .. t-max-1
+    after = max(0, length - (t + max_steps + 1))  # frames t+max+1 .. length-1
+    if before + after == 0:
+        return None
+    k = int(rng.integers(before + after))
+    return k if k < before else t + max_steps + 1 + (k - before)
