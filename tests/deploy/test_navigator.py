@@ -177,6 +177,52 @@ def test_waypoint_choice_units_and_seeds(scripted):
         nav.step(np.zeros((8, 8, 3), np.uint8))
 
 
+def test_lost_navigator_searches_every_node_ahead_in_one_call(scripted):
+    state = {"pos": 14.0}  # the robot drove on; the navigator still thinks it is at node 0
+
+    def far_trained(obs, goal):  # a head trained with far goals: beyond 4 nodes it reads 20
+        ahead = goal[:, 0, 0, 0].astype(float) - state["pos"]
+        return np.where(np.abs(ahead) <= 4, np.abs(ahead) * 2.0, 20.0)
+
+    image = np.zeros((8, 8, 3), np.uint8)
+    nomad = TopologicalNavigator(scripted(distance_fn=far_trained), make_map(20),
+                                 NavigatorConfig(dataset="nav"))
+    assert [nomad.step(image).node for _ in range(6)] == [0] * 6  # never catches up
+
+    policy = scripted(distance_fn=far_trained)
+    nav = TopologicalNavigator(policy, make_map(20),
+                               NavigatorConfig(dataset="nav", lost_distance=15))
+    first, second = nav.step(image), nav.step(image)
+    assert not first.searched and first.node == 0  # one far step is not yet lost
+    assert second.searched and second.node == 14  # the second is: search, jump to the nearest
+    np.testing.assert_array_equal(second.candidates, np.arange(0, 20))  # node 0 .. the goal
+    assert second.final_distance == 20.0  # the goal (node 19, 5 ahead) was a candidate
+    calls = distance_calls(policy)
+    assert [len(c["goal"]) for c in calls] == [5, 5, 20]  # the search is ONE batched call
+    assert second.subgoal == 15  # d(node 14) = 0 < 3: aim at the next node
+    assert policy.calls[-1]["goal"][0, 0, 0, 0] == 15  # waypoints sampled towards it
+    third = nav.step(image)
+    assert not third.searched and (third.node, third.subgoal) == (14, 15)
+    np.testing.assert_array_equal(third.candidates, np.arange(10, 19))  # the window again
+
+    state["pos"] = 40.0  # off the end of the map: everything reads far, the search finds nothing
+    steps = [nav.step(image) for _ in range(4)]
+    assert [s.searched for s in steps] == [False, True, False, True]  # retried every 2 steps
+    assert [s.node for s in steps] == [14] * 4
+    bounded = TopologicalNavigator(scripted(distance_fn=far_trained), make_map(20),
+                                   NavigatorConfig(dataset="nav", lost_distance=15, search_ahead=10))
+    state["pos"] = 14.0
+    second = [bounded.step(image) for _ in range(2)][-1]
+    np.testing.assert_array_equal(second.candidates, np.arange(0, 11))  # 10 nodes past node 0
+    assert second.node == 10  # the nearest it searched: 4 nodes short, 8 steps < 15
+    with pytest.raises(ConfigError, match="search_ahead"):
+        NavigatorConfig(dataset="nav", search_ahead=0)
+    with pytest.raises(ConfigError, match="lost_distance"):
+        NavigatorConfig(dataset="nav", lost_distance=0)
+    with pytest.raises(ConfigError, match="lost_patience"):
+        NavigatorConfig(dataset="nav", lost_distance=15, lost_patience=0)
+
+
 def test_config_validation():
     with pytest.raises(ConfigError, match="radius"):
         NavigatorConfig(dataset="nav", radius=0)

@@ -70,6 +70,10 @@ def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
     assert code == 1 and "'locobot/hallway'" in err and "locobot/eval_hallway" in err
     code = main(["eval", "--agent", "random", "--suite", "navigation", "--node-spacing", "-1"])
     assert code == 1 and "--node-spacing: must be >= 0 seconds" in capsys.readouterr().err
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--lost-distance", "0"])
+    assert code == 1 and "--lost-distance: must be > 0 steps" in capsys.readouterr().err
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--search-ahead", "0"])
+    assert code == 1 and "--search-ahead: must be >= 1 node" in capsys.readouterr().err
 
 
 def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
@@ -90,6 +94,7 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
     assert trace[0]["true_node"] <= 3 and trace[-1]["true_node"] >= nodes - 12  # start to goal radius
     assert all(abs(row["node"] - row["true_node"]) <= 3 for row in trace)  # the oracle localizes
     assert all(len(row["candidates"]) == len(row["distances"]) for row in trace)
+    assert not any(row["searched"] for row in trace)  # the lost search is off by default
     # the default follows one node per second of the 4 Hz map: every 4th and the final one
     followed = {row["subgoal"] for row in trace} | {c for row in trace for c in row["candidates"]}
     assert followed <= set(range(0, nodes, 4)) | {nodes - 1} and nodes - 1 in followed

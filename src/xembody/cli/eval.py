@@ -27,6 +27,13 @@ def register(subparsers) -> None:
     p.add_argument("--node-spacing", type=float, default=1.0, metavar="SECONDS",
                    help="navigation: seconds of route between the map nodes the navigator "
                         "follows (default 1.0, NoMaD's map spacing; 0 = every node of the 4 Hz map)")
+    p.add_argument("--lost-distance", type=float, metavar="STEPS",
+                   help="navigation: when every candidate node reads at least this many steps "
+                        "(twice in a row), search every node ahead (default: never; e.g. 15 for "
+                        "a head trained on goals 0-20 with sampling.navigation_far_goal_prob)")
+    p.add_argument("--search-ahead", type=int, metavar="NODES",
+                   help="navigation: followed nodes ahead that the lost search covers "
+                        "(default: up to the goal)")
     p.add_argument("--image-size", type=int, help="rendered image size (default: the model's)")
     p.add_argument("--videos", type=int, default=2, help="episodes per task saved as mp4 (default 2)")
     p.add_argument("--seed-start", type=int, help="first evaluation seed (default 100000)")
@@ -45,8 +52,13 @@ def cmd_eval(args) -> int:
         raise ConfigError("--checkpoint: required with --agent policy")
     if not args.node_spacing >= 0:
         raise ConfigError(f"--node-spacing: must be >= 0 seconds, got {args.node_spacing}")
+    if args.lost_distance is not None and not args.lost_distance > 0:
+        raise ConfigError(f"--lost-distance: must be > 0 steps, got {args.lost_distance}")
+    if args.search_ahead is not None and args.search_ahead < 1:
+        raise ConfigError(f"--search-ahead: must be >= 1 node, got {args.search_ahead}")
     spec = AgentSpec(args.agent, checkpoint=args.checkpoint, dataset=args.dataset,
-                     camera=args.camera, node_spacing_s=args.node_spacing)
+                     camera=args.camera, node_spacing_s=args.node_spacing,
+                     lost_distance=args.lost_distance, search_ahead=args.search_ahead)
     image_size = args.image_size
     if image_size is None:
         image_size = 64

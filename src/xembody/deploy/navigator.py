@@ -46,7 +46,16 @@ The navigator's logic per step (defaults in :class:`NavigatorConfig`):
 4. **Goal reached.** When the final node is a candidate and its predicted distance is under
    ``close_threshold`` on ``goal_patience`` consecutive steps, the navigator reports the goal
    reached and stays so until :meth:`TopologicalNavigator.reset`; no more waypoints are sampled.
-5. **Waypoints.** ``num_samples`` (NoMaD: 8) chunks towards the subgoal image; the waypoint
+5. **Lost: search ahead** (ours, off by default). When every candidate reads at least
+   ``lost_distance`` steps on ``lost_patience`` consecutive steps, the robot has left the
+   window (it drove on while the localization lagged, and a distance head reads nodes it was
+   never trained that far from as anything). The navigator then predicts the distance to
+   the ``search_ahead`` followed nodes after the localized one (None: every node up to the
+   goal), in one batched call, and jumps to the nearest if it reads under ``lost_distance``.
+   Only ahead: a robot that follows a map drives forward, and the window itself still lets it
+   move back. Meaningful with a head trained to read far nodes as far
+   (``sampling.navigation_far_goal_prob``), whose far label is the top of its goal range.
+6. **Waypoints.** ``num_samples`` (NoMaD: 8) chunks towards the subgoal image; the waypoint
    ``waypoint_index`` (NoMaD: 2, i.e. 3 steps ahead) of the first sample is the one to follow
    (NoMaD takes the first of its samples, which are exchangeable draws).
 """
@@ -219,6 +228,13 @@ class NavigatorConfig:
         switch_patience: consecutive steps it must do so before the node moves (ours: 2).
         goal_patience: consecutive steps the final node must be within ``close_threshold``
             before the goal counts as reached (ours: 3).
+        lost_distance: predicted steps at or above which every candidate must read, on
+            ``lost_patience`` consecutive steps, for the navigator to search the nodes ahead
+            (point 5 of the module docstring); None (the default, NoMaD's behaviour) never
+            searches. Set it below the top of the head's trained goal range (e.g. 15 for 0-20).
+        lost_patience: consecutive lost steps before the search (ours: 2).
+        search_ahead: followed nodes after the localized one that the lost search covers;
+            None searches up to the goal.
         waypoint_spacing: this robot's metres per step; when set, waypoints are scaled from the
             policy's unit steps with it instead of the training dataset's spacing (NoMaD's
             ``MAX_V / RATE``), for a robot faster or slower than the dataset's.
@@ -234,6 +250,9 @@ class NavigatorConfig:
     switch_margin: float = 1.0
     switch_patience: int = 2
     goal_patience: int = 3
+    lost_distance: float | None = None
+    lost_patience: int = 2
+    search_ahead: int | None = None
     waypoint_spacing: float | None = None
     seed: int | None = None
 
@@ -245,6 +264,9 @@ class NavigatorConfig:
                   ("switch_margin", self.switch_margin >= 0),
                   ("switch_patience", self.switch_patience >= 1),
                   ("goal_patience", self.goal_patience >= 1),
+                  ("lost_distance", self.lost_distance is None or self.lost_distance > 0),
+                  ("lost_patience", self.lost_patience >= 1),
+                  ("search_ahead", self.search_ahead is None or self.search_ahead >= 1),
                   ("waypoint_spacing", self.waypoint_spacing is None or self.waypoint_spacing > 0)]
         for name, ok in checks:
             if not ok:
@@ -261,9 +283,11 @@ class NavigationStep:
     Attributes:
         node: localized node after this step.
         subgoal: node whose image the waypoints lead to.
-        candidates: int [n] nodes whose distance was predicted.
+        candidates: int [n] nodes whose distance was predicted (the localized node and those
+            it searched ahead of it, when it searched).
         distances: float [n] predicted steps to each candidate.
         final_distance: predicted steps to the final node when it was a candidate, else None.
+        searched: the navigator was lost and searched the nodes ahead this step.
         reached: the goal counts as reached (then ``waypoint`` is zero and ``waypoints`` None).
         waypoint: float [2] metres (x forward, y left) to follow.
         waypoints: float [S, K, 2] every sampled chunk (cumulative, robot frame), or None.
@@ -274,6 +298,7 @@ class NavigationStep:
     candidates: np.ndarray
     distances: np.ndarray
     final_distance: float | None
+    searched: bool
     reached: bool
     waypoint: np.ndarray
     waypoints: np.ndarray | None
@@ -334,6 +359,7 @@ class TopologicalNavigator:
         self.reached = False
         self._switch_streak = 0
         self._goal_streak = 0
+        self._lost_streak = 0
         self._calls = 0
 
     def _seed(self) -> int | None:
@@ -352,13 +378,20 @@ class TopologicalNavigator:
         obs = self.history.push(image)
         last = len(self._nodes) - 1
         lo, hi = max(0, self._at - cfg.radius), min(last, self._at + cfg.radius)
-        candidates = self._nodes[lo:hi + 1]
-        batch = np.broadcast_to(obs, (len(candidates), *obs.shape))
-        out = self.policy.predict(batch, self._goals[lo:hi + 1], dataset=cfg.dataset,
-                                  num_samples=0)
-        distances = np.asarray(out.distance, dtype=np.float64).reshape(len(candidates))
+        distances = self._distances(obs, lo, hi)
         previous = self._at
-        self._localize(lo, distances)
+        searched = self._lost(distances)
+        if searched:
+            lo = self._at
+            hi = last if cfg.search_ahead is None else min(last, self._at + cfg.search_ahead)
+            distances = self._distances(obs, lo, hi)
+            best = int(np.argmin(distances))
+            if distances[best] < cfg.lost_distance:
+                self._at = lo + best
+                self._switch_streak = 0
+        else:
+            self._localize(lo, distances)
+        candidates = self._nodes[lo:hi + 1]
         node_distance = distances[self._at - lo]
         target = min(self._at + int(node_distance < cfg.close_threshold), last)
         if self._at < previous:
@@ -377,7 +410,25 @@ class TopologicalNavigator:
             waypoint = waypoints[0, cfg.waypoint_index]
         return NavigationStep(node=self.node, subgoal=self.subgoal, candidates=candidates,
                               distances=distances, final_distance=final_distance,
-                              reached=self.reached, waypoint=waypoint, waypoints=waypoints)
+                              searched=searched, reached=self.reached, waypoint=waypoint,
+                              waypoints=waypoints)
+
+    def _distances(self, obs: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Predicted steps from ``obs`` to the followed nodes ``lo..hi``, in one batched call."""
+        n = hi - lo + 1
+        out = self.policy.predict(np.broadcast_to(obs, (n, *obs.shape)), self._goals[lo:hi + 1],
+                                  dataset=self.config.dataset, num_samples=0)
+        return np.asarray(out.distance, dtype=np.float64).reshape(n)
+
+    def _lost(self, distances: np.ndarray) -> bool:
+        """Count a step on which every candidate reads far; True once the streak is long
+        enough (the streak then restarts, so a failed search is retried after as long)."""
+        far = self.config.lost_distance is not None and distances.min() >= self.config.lost_distance
+        self._lost_streak = self._lost_streak + 1 if far else 0
+        if self._lost_streak >= self.config.lost_patience:
+            self._lost_streak = 0
+            return True
+        return False
 
     def _localize(self, lo: int, distances: np.ndarray) -> None:
         """Move the localized node under the hysteresis rule; ``distances`` are those of the

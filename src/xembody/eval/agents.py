@@ -27,6 +27,9 @@ class AgentSpec:
         n_execute: actions executed per predicted chunk (receding horizon).
         node_spacing_s: seconds of route between the map nodes the navigator follows (see
             :class:`~xembody.deploy.navigator.NavigatorConfig`; 0 = every node).
+        lost_distance: the navigator searches the nodes ahead once all its candidates read
+            at least this many steps (``NavigatorConfig.lost_distance``); None never searches.
+        search_ahead: followed nodes that search covers (``NavigatorConfig.search_ahead``).
         device: torch device of the policy.
     """
 
@@ -36,6 +39,8 @@ class AgentSpec:
     camera: str = "wrist"
     n_execute: int = 4
     node_spacing_s: float = 1.0
+    lost_distance: float | None = None
+    search_ahead: int | None = None
     device: str = "cpu"
 
     @property

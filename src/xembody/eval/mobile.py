@@ -97,7 +97,8 @@ def _parts(robot, spec, topomap, embodiment, seed):
     from xembody.sim.robots import base_limits
 
     policy, dataset = _navigation_policy(spec, robot, topomap, embodiment, seed)
-    config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s)
+    config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s,
+                             lost_distance=spec.lost_distance, search_ahead=spec.search_ahead)
     navigator = TopologicalNavigator(policy, topomap, config)
     controller = WaypointController(base_limits(robot.env.robot),
                                     dt=waypoint_dt(config.waypoint_index, topomap.rate_hz))
@@ -151,6 +152,7 @@ def navigation_trace(steps, poses, to_nodes: np.ndarray) -> list[dict]:
             "node": int(step.node), "subgoal": int(step.subgoal),
             "candidates": [int(c) for c in step.candidates],
             "distances": [round(float(d), 3) for d in step.distances],
+            "searched": bool(step.searched),
             "reached": bool(step.reached),
             "waypoint": [round(float(v), 4) for v in step.waypoint],
         })
