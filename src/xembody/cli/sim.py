@@ -71,6 +71,10 @@ def register(subparsers) -> None:
                    help="GNM robots only: the expert drifts off its path this often (per second "
                         "of driving, e.g. 0.2) and steers back, so the data shows recoveries "
                         "(DART-style; default 0)")
+    p.add_argument("--redraws", type=_non_negative, default=0.0, metavar="PER_SECOND",
+                   help="GNM robots only: the lights and the camera jitter are drawn anew this "
+                        "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
+                        "a map and a later run do (default 0: one draw per trajectory)")
     p.add_argument("--keep-failures", action="store_true",
                    help="also keep episodes whose expert failed (flagged in episode_metadata)")
     p.add_argument("--episodes-per-shard", type=_positive, default=100,
@@ -170,8 +174,9 @@ def _record_arm(args):
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task}: arms do tabletop tasks {sorted(TASKS)}")
-    if args.excursions:
-        raise ValueError("--excursions: only the GNM robots' path follower makes them, not arms")
+    if args.excursions or args.redraws:
+        flag = "--excursions" if args.excursions else "--redraws"
+        raise ValueError(f"{flag}: only the GNM robots record them, not arms")
     size = args.image_size or 64
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
@@ -188,13 +193,14 @@ def _record_mobile(args):
 
     size = args.image_size or 96
     if args.embodiment == "car":
-        if args.excursions:
-            raise ValueError("--excursions: the car follows lanes and records none")
+        if args.excursions or args.redraws:
+            flag = "--excursions" if args.excursions else "--redraws"
+            raise ValueError(f"{flag}: only the GNM robots record them, not the car")
         extra = {"gps_rate_hz": args.gps_rate_hz}
     else:
         if args.gps_rate_hz is not None:
             raise ValueError("--gps-rate-hz: only the car records GPS")
-        extra = {"excursion_rate": args.excursions}
+        extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

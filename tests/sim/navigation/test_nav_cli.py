@@ -44,13 +44,32 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     one, two = (r.read(r.splits()["train"][0]).steps["position"] for r in (steady, drift))
     assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
     for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
-                                    ("car", "road", "follows lanes")):
-        assert main(["sim", "record", "--embodiment", embodiment, "--task", task, "--episodes",
-                     "1", "--out", str(tmp_path / "bad"), "--excursions", "0.2"]) == 2
-        assert words in capsys.readouterr().err
+                                    ("car", "road", "not the car")):
+        for flag in ("--excursions", "--redraws"):
+            assert main(["sim", "record", "--embodiment", embodiment, "--task", task,
+                         "--episodes", "1", "--out", str(tmp_path / "bad"), flag, "0.2"]) == 2
+            err = capsys.readouterr().err
+            assert flag in err and words in err
     with pytest.raises(SystemExit):
         main([*args, "--embodiment", "jackal", "--out", str(tmp_path), "--excursions", "-1"])
     assert "--excursions: expected a number >= 0" in capsys.readouterr().err
+
+
+def test_cli_records_redraws_the_same_drive_under_changing_looks(tmp_path):
+    args = ["sim", "record", "--embodiment", "jackal", "--task", "trail", "--episodes", "1",
+            "--image-size", "24"]
+    assert main([*args, "--out", str(tmp_path / "steady")]) == 0
+    assert main([*args, "--out", str(tmp_path / "looks"), "--redraws", "2"]) == 0
+    info = json.loads((tmp_path / "looks" / "sim_jackal_trail" / "sim_info.json").read_text())
+    assert info["redraw_rate"] == 2.0 and info["excursion_rate"] == 0.0
+    steady, looks = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "looks"))
+    one, two = (r.read(r.splits()["train"][0]) for r in (steady, looks))
+    np.testing.assert_array_equal(one.steps["position"], two.steps["position"])  # same drive
+    first, second = (e.camera("image").decode_many(list(range(len(e.steps["position"]))))
+                     for e in (one, two))
+    np.testing.assert_array_equal(first[0], second[0])  # the same first look
+    gaps = [np.abs(a.astype(int) - b).mean() for a, b in zip(first, second)]
+    assert max(gaps) > 2.0  # later frames under other lights and camera jitter
 
 
 def test_cli_record_map_and_expert(tmp_path, capsys):

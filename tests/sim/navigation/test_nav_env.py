@@ -49,6 +49,38 @@ def test_fixed_layout_varies_only_route_lights_and_start():
     assert np.allclose(i3["pose"][:2], route[0])  # no start noise: the route's start
 
 
+def test_redraws_change_the_look_mid_episode_and_nothing_else():
+    kw = dict(image_size=(32, 32), layout_seed=3)
+    plain = NavigationEnv("locobot", "indoor", **kw)
+    redraw = NavigationEnv("locobot", "indoor", redraw_rate=2.0, **kw)
+    a = _run(plain, 5, 40)
+    redraw.reset(seed=5)
+    looks = [redraw.model.light_diffuse.copy()]
+    expert, b = redraw.make_expert(), []
+    for _ in range(40):
+        obs, _, _, _, info = redraw.step(expert.act())
+        b.append((obs["image"], info["pose"]))
+        looks.append(redraw.model.light_diffuse.copy())
+    changes = sum(not np.array_equal(x, y) for x, y in zip(looks, looks[1:]))
+    assert 6 <= changes <= 30  # p = 1 - exp(-2 / 4 Hz) = 0.39 per step: about 16 in 40
+    for (_, pose_a), (_, pose_b) in zip(a[1:], b):  # its own stream: the same drive
+        np.testing.assert_array_equal(pose_a, pose_b)
+    differs = [np.abs(ia.astype(int) - ib).mean() > 1.0 for (ia, _), (ib, _) in zip(a[1:], b)]
+    assert sum(differs) >= 20  # the view changes with the look
+    # snapshot/restore brings the look back with the state
+    snap = redraw.snapshot()
+    kept = redraw.model.light_diffuse.copy(), redraw.model.cam_quat.copy()
+    for _ in range(12):
+        redraw.step(expert.act())
+    redraw.restore(snap)
+    np.testing.assert_array_equal(redraw.model.light_diffuse, kept[0])
+    np.testing.assert_array_equal(redraw.model.cam_quat, kept[1])
+    with pytest.raises(ValueError, match="redraw_rate: needs randomize"):
+        NavigationEnv("locobot", "indoor", redraw_rate=1.0, randomize=False, **kw)
+    with pytest.raises(ValueError, match="redraw_rate: must be >= 0"):
+        NavigationEnv("locobot", "indoor", redraw_rate=-1.0, **kw)
+
+
 def _drive(env, action, steps, start=(0.0, 0.0, 0.0)):
     env.reset(seed=0, options={"start": start, "goal": (0.0, 0.0)})
     for _ in range(steps):

@@ -50,6 +50,10 @@ class NavigationEnv(MujocoEnv):
         render: render the camera into observations (False: ``{}``, for fast expert runs).
         layout_seed: keep this layout for every episode (None: the episode seed's layout).
         randomize: per-episode light and camera jitter.
+        redraw_rate: with ``randomize``, the lights and the camera jitter are drawn anew about
+            this often per second of the episode (Poisson, from their own random stream), so
+            frames a few seconds apart differ the way a map and a later run do; 0 (the
+            default) keeps one draw per episode and draws nothing more.
         start: fixed start ``(x, y, yaw)`` instead of the route's.
         goal: fixed goal ``(x, y)`` instead of the route's.
         start_noise: standard deviation ``(metres, radians)`` of a per-episode start offset.
@@ -60,7 +64,14 @@ class NavigationEnv(MujocoEnv):
     def __init__(self, embodiment: str, scene: str, *, image_size: tuple[int, int] = (96, 96),
                  render: bool = True, layout_seed: int | None = None, randomize: bool = True,
                  start=None, goal=None, start_noise: tuple[float, float] = (0.0, 0.0),
-                 max_steps: int | None = None, terminate_on_success: bool = True):
+                 max_steps: int | None = None, terminate_on_success: bool = True,
+                 redraw_rate: float = 0.0):
+        if not redraw_rate >= 0:
+            raise ValueError(f"redraw_rate: must be >= 0 per second, got {redraw_rate!r}")
+        if redraw_rate and not randomize:
+            raise ValueError("redraw_rate: needs randomize=True (it redraws the randomization)")
+        self.redraw_rate = float(redraw_rate)
+        self._redraw_rng = None
         self.robot: MobileRobot = self._robot_spec(embodiment)
         self.family = scene
         self.layout_seed = layout_seed
@@ -155,6 +166,7 @@ class NavigationEnv(MujocoEnv):
     def _reset_scene(self, rng, options):
         if self.randomize:  # its own stream: the route does not depend on it
             self._randomize(self.episode_rng(2))
+        self._redraw_rng = self.episode_rng(3) if self.redraw_rate else None
         start, goal, path = self._route(rng, options)
         d = self.data
         d.qpos[self._qpos] = start
@@ -207,6 +219,9 @@ class NavigationEnv(MujocoEnv):
     def _set_action(self, action):
         self._cmd = self.robot.body_velocity(action)
         self._collided = False
+        if self._redraw_rng is not None and self._redraw_rng.random() < -math.expm1(
+                -self.redraw_rate / self.robot.control_rate_hz):
+            self._randomize(self._redraw_rng)
 
     def _before_substep(self, fraction):
         forward, left, yaw_rate = self._cmd
@@ -306,12 +321,27 @@ class NavigationEnv(MujocoEnv):
 
     def _get_extra_state(self):
         return (self._cmd.copy(), list(self._gait), self._collided, self._touching,
-                self.collisions)
+                self.collisions, self._look())
 
     def _set_extra_state(self, extra):
-        cmd, gait, self._collided, self._touching, self.collisions = extra
+        cmd, gait, self._collided, self._touching, self.collisions, look = extra
         self._cmd, self._gait = cmd.copy(), list(gait)
+        self._set_look(look)
         self._pose_trunk()
+
+    _LOOK = ("light_pos", "light_dir", "light_diffuse", "cam_pos", "cam_quat")
+
+    def _look(self) -> tuple:
+        """The randomized model fields, which ``redraw_rate`` changes mid-episode."""
+        m = self.model
+        return (tuple(getattr(m, name).copy() for name in self._LOOK),
+                m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy())
+
+    def _set_look(self, look: tuple) -> None:
+        fields, ambient, diffuse = look
+        for name, value in zip(self._LOOK, fields):
+            getattr(self.model, name)[:] = value
+        self.model.vis.headlight.ambient, self.model.vis.headlight.diffuse = ambient, diffuse
 
 
 def plan_route(costmap: occ.CostMap, rng, scene: Scene, *, start=None, goal=None) -> np.ndarray:

@@ -79,17 +79,23 @@ class NavRecordConfig:
     image_size: tuple[int, int] = (96, 96)
     randomize: bool = True
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
+    redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
 
     def __post_init__(self):
-        # here, not only in the expert, so that a bad rate fails before any worker starts
-        if not self.excursion_rate >= 0:
-            raise ValueError(f"excursion_rate: must be >= 0 per second, got {self.excursion_rate}")
+        # here, not only in the expert and the env, so that a bad rate fails before any
+        # worker starts
+        for name in ("excursion_rate", "redraw_rate"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name}: must be >= 0 per second, got {getattr(self, name)}")
+        if self.redraw_rate and not self.randomize:
+            raise ValueError("redraw_rate: needs randomize (it redraws the randomization)")
 
     def make_env(self):
         from xembody.sim.navigation.env import NavigationEnv
 
         return NavigationEnv(self.embodiment, self.task, image_size=self.image_size,
-                             randomize=self.randomize, terminate_on_success=False)
+                             randomize=self.randomize, terminate_on_success=False,
+                             redraw_rate=self.redraw_rate)
 
     def record(self, env, seed: int) -> dict:
         return record_trajectory(env, seed, excursion_rate=self.excursion_rate)
@@ -132,7 +138,8 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
     return {"format": "xembody-sim-navigation", "embodiment": config.embodiment,
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
-            "excursion_rate": config.excursion_rate, "seed_start": seed_start,
+            "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
+            "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
@@ -169,17 +176,20 @@ def _record_into(stage: Path, name: str, config: NavRecordConfig, episodes: int,
 def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str | Path, *,
                        workers: int = 1, seed_start: int = 0,
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
-                       excursion_rate: float = 0.0, keep_failures: bool = False,
+                       excursion_rate: float = 0.0, redraw_rate: float = 0.0,
+                       keep_failures: bool = False,
                        overwrite: bool = False, progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
-    data, see :mod:`.expert`); returns the dataset folder."""
+    data, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
+    see :class:`~.env.NavigationEnv`); returns the dataset folder."""
     from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
 
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
-    config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate)
+    config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
+                             redraw_rate)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
