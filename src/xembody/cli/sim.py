@@ -167,6 +167,12 @@ def cmd_record(args) -> int:
     return 0
 
 
+def _refuse_gnm_only_flags(args, who: str) -> None:
+    for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws)):
+        if value:
+            raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
+
+
 def _record_arm(args):
     from xembody.data.formats.rlds import RldsReader
     from xembody.sim.manipulation.tasks import TASKS
@@ -174,9 +180,7 @@ def _record_arm(args):
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task}: arms do tabletop tasks {sorted(TASKS)}")
-    if args.excursions or args.redraws:
-        flag = "--excursions" if args.excursions else "--redraws"
-        raise ValueError(f"{flag}: only the GNM robots record them, not arms")
+    _refuse_gnm_only_flags(args, "arms")
     size = args.image_size or 64
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
@@ -193,9 +197,7 @@ def _record_mobile(args):
 
     size = args.image_size or 96
     if args.embodiment == "car":
-        if args.excursions or args.redraws:
-            flag = "--excursions" if args.excursions else "--redraws"
-            raise ValueError(f"{flag}: only the GNM robots record them, not the car")
+        _refuse_gnm_only_flags(args, "the car")
         extra = {"gps_rate_hz": args.gps_rate_hz}
     else:
         if args.gps_rate_hz is not None:
