@@ -94,6 +94,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
     p.add_argument("--out", required=True, type=Path, help="the map folder")
     p.add_argument("--image-size", type=_size, default=96, help="default 96")
+    p.add_argument("--no-randomize", action="store_true",
+                   help="record under the scene's own lights and camera (default: a look drawn "
+                        "from the seed, as every recorded and evaluated run has)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_record_map)
 
@@ -217,7 +220,8 @@ def cmd_record_map(args) -> int:
 
     size = (args.image_size, args.image_size)
     try:
-        summary = record_map(args.embodiment, args.scene, args.seed, args.out, image_size=size)
+        summary = record_map(args.embodiment, args.scene, args.seed, args.out, image_size=size,
+                             randomize=not args.no_randomize)
     except (ValueError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

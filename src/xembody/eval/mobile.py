@@ -16,6 +16,7 @@ waypoints.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -67,10 +68,13 @@ def route_progress(to_nodes: np.ndarray, radius_m: float = 0.5) -> float:
 
 def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Path:
     """The evaluation map of (robot, scene), recorded on first use and reused afterwards."""
-    from xembody.sim.navigation.record import record_map
+    from xembody.sim.navigation.record import MAP_SIDECAR, record_map
 
     folder = maps_dir / f"{embodiment}_{scene}_{image_size}px"
-    if not (folder / "map.json").exists():
+    sidecar = folder / MAP_SIDECAR
+    # maps of before 2026-12-14 were recorded under the scene's own look: record them again
+    if not (folder / "map.json").exists() or not (
+            sidecar.exists() and json.loads(sidecar.read_text()).get("randomize") is True):
         summary = record_map(embodiment, scene, MAP_LAYOUT_SEED, folder,
                              image_size=(image_size, image_size))
         if not summary["success"]:

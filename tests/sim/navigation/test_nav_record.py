@@ -227,6 +227,28 @@ def test_record_map_saves_a_topological_map_and_rebuilds_its_scene(tmp_path):
         read_map_sidecar(tmp_path)
 
 
+def test_maps_are_drawn_looks_and_the_evaluation_replaces_scene_look_maps(tmp_path):
+    from xembody.eval.mobile import map_for
+
+    scene_look = record_map("jackal", "eval_kitchen", 0, tmp_path / "own", image_size=(24, 24),
+                            randomize=False)
+    drawn = record_map("jackal", "eval_kitchen", 0, tmp_path / "drawn", image_size=(24, 24))
+    assert (scene_look["randomize"], drawn["randomize"]) == (False, True)
+    own, new = TopologicalMap.load(tmp_path / "own"), TopologicalMap.load(tmp_path / "drawn")
+    np.testing.assert_array_equal(own.poses, new.poses)  # the same drive ...
+    assert np.abs(own.images[0].astype(int) - new.images[0]).mean() > 3  # ... another look
+    # the evaluation records its map anew where an old (scene-look) one lies, else reuses it
+    folder = tmp_path / "maps" / "jackal_eval_kitchen_24px"
+    own.save(folder)
+    (folder / "sim.json").write_text((tmp_path / "own" / "sim.json").read_text())
+    assert map_for("jackal", "eval_kitchen", 24, tmp_path / "maps") == folder
+    assert read_map_sidecar(folder)["randomize"] is True
+    np.testing.assert_array_equal(TopologicalMap.load(folder).images[0], new.images[0])
+    stamp = (folder / "map.json").stat().st_mtime_ns
+    map_for("jackal", "eval_kitchen", 24, tmp_path / "maps")
+    assert (folder / "map.json").stat().st_mtime_ns == stamp
+
+
 def test_gnm_recording_does_not_depend_on_the_worker_count(tmp_path):
     one = record_gnm_dataset("jackal", "offroad", 3, tmp_path / "one", workers=1,
                              image_size=(24, 24), progress=False)

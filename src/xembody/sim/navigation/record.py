@@ -300,19 +300,23 @@ def record_dataset(embodiment: str, scene: str, episodes: int, out_dir: str | Pa
 
 # --- topological maps ----------------------------------------------------------------------
 def record_map(embodiment: str, scene: str, seed: int, out: str | Path, *,
-               image_size: tuple[int, int] = (96, 96), noise: float = 0.3) -> dict:
+               image_size: tuple[int, int] = (96, 96), noise: float = 0.3,
+               randomize: bool = True) -> dict:
     """Drive the expert along the route of ``scene``'s layout ``seed`` and save the map.
 
     The map's nodes are the forward images at 4 Hz from the start to the goal, with the true
-    poses (for scoring only); ``out/sim.json`` records the scene, the layout seed, the robot
-    and the image size. ``mobile_aloha`` records in ``egg_kitchen``: the route ends facing the
+    poses (for scoring only); ``out/sim.json`` records the scene, the layout seed, the robot,
+    the image size and ``randomize``. With ``randomize`` (the default) the map is a run like
+    any other: its lights and camera jitter are drawn from the seed, as every training and
+    evaluation run's are; without it they are the scene's own, which is darker than every
+    drawn look (the fill light is 0.25x the sun's, drawn 0.3-0.75 of full). ``mobile_aloha`` records in ``egg_kitchen``: the route ends facing the
     table, where the arm takes over. Returns a summary (path, nodes, length, collisions,
     success).
     """
     from xembody.deploy.navigator import TopologicalMap
 
     env = _map_env_class(embodiment)(embodiment, scene, image_size=image_size, layout_seed=seed,
-                                     randomize=False, terminate_on_success=False)
+                                     randomize=randomize, terminate_on_success=False)
     try:
         obs, info = env.reset(seed=seed)
         expert = env.make_route_expert(noise)
@@ -327,7 +331,8 @@ def record_map(embodiment: str, scene: str, seed: int, out: str | Path, *,
     path = topomap.save(out)
     poses = topomap.poses
     summary = {"embodiment": embodiment, "scene": scene, "layout_seed": int(seed),
-               "image_size": list(image_size), "nodes": len(topomap),
+               "image_size": list(image_size), "randomize": bool(randomize),
+               "nodes": len(topomap),
                "length_m": path_length(poses[:, :2]),
                "collisions": int(info["collisions"]),
                "success": bool(expert.done and info["collisions"] == 0)}
