@@ -29,7 +29,7 @@ def register(subparsers) -> None:
                         "follows (default 1.0, NoMaD's map spacing; 0 = every node of the 4 Hz map)")
     p.add_argument("--lost-distance", type=float, metavar="STEPS",
                    help="navigation: when every candidate node reads at least this many steps "
-                        "(twice in a row), search every node ahead (default: never; e.g. 15 for "
+                        "(twice in a row), search the nodes ahead (default: never; e.g. 14 for "
                         "a head trained on goals 0-20 with sampling.navigation_far_goal_prob)")
     p.add_argument("--search-ahead", type=int, metavar="NODES",
                    help="navigation: followed nodes ahead that the lost search covers "

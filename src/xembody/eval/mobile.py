@@ -71,10 +71,11 @@ def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Pat
     from xembody.sim.navigation.record import MAP_SIDECAR, record_map
 
     folder = maps_dir / f"{embodiment}_{scene}_{image_size}px"
-    sidecar = folder / MAP_SIDECAR
-    # maps of before 2026-12-14 were recorded under the scene's own look: record them again
-    if not (folder / "map.json").exists() or not (
-            sidecar.exists() and json.loads(sidecar.read_text()).get("randomize") is True):
+    try:  # maps of before 2026-12-14 were recorded under the scene's own look: record anew
+        current = json.loads((folder / MAP_SIDECAR).read_text()).get("randomize") is True
+    except (OSError, ValueError, AttributeError):
+        current = False
+    if not current or not (folder / "map.json").exists():
         summary = record_map(embodiment, scene, MAP_LAYOUT_SEED, folder,
                              image_size=(image_size, image_size))
         if not summary["success"]:

@@ -247,6 +247,9 @@ def test_maps_are_drawn_looks_and_the_evaluation_replaces_scene_look_maps(tmp_pa
     stamp = (folder / "map.json").stat().st_mtime_ns
     map_for("jackal", "eval_kitchen", 24, tmp_path / "maps")
     assert (folder / "map.json").stat().st_mtime_ns == stamp
+    (folder / "sim.json").write_text("{not json")  # a broken sidecar: recorded anew too
+    map_for("jackal", "eval_kitchen", 24, tmp_path / "maps")
+    assert read_map_sidecar(folder)["randomize"] is True
 
 
 def test_gnm_recording_does_not_depend_on_the_worker_count(tmp_path):
