@@ -16,7 +16,6 @@ waypoints.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -68,12 +67,13 @@ def route_progress(to_nodes: np.ndarray, radius_m: float = 0.5) -> float:
 
 def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Path:
     """The evaluation map of (robot, scene), recorded on first use and reused afterwards."""
-    from xembody.sim.navigation.record import MAP_SIDECAR, record_map
+    from xembody.data.episode import DataError
+    from xembody.sim.navigation.record import read_map_sidecar, record_map
 
     folder = maps_dir / f"{embodiment}_{scene}_{image_size}px"
     try:  # maps of before 2026-12-14 were recorded under the scene's own look: record anew
-        current = json.loads((folder / MAP_SIDECAR).read_text()).get("randomize") is True
-    except (OSError, ValueError, AttributeError):
+        current = read_map_sidecar(folder).get("randomize") is True
+    except DataError:
         current = False
     if not current or not (folder / "map.json").exists():
         summary = record_map(embodiment, scene, MAP_LAYOUT_SEED, folder,

@@ -29,7 +29,7 @@ from xembody.sim.engine import mujoco
 from xembody.sim.engine.env import MujocoEnv
 from xembody.sim.engine.geometry import quat_from_yaw, quat_mul, wrap_angle
 from xembody.sim.engine.mjcf import Mjcf
-from xembody.sim.engine.randomize import jitter_camera, randomize_lights
+from xembody.sim.engine.randomize import ModelDefaults, jitter_camera, randomize_lights
 from xembody.sim.navigation import grid as occ
 from xembody.sim.navigation.lens import LensRemap
 from xembody.sim.navigation.robots import MobileRobot, build_robot, get_robot
@@ -320,28 +320,15 @@ class NavigationEnv(MujocoEnv):
                 "goal": self.goal.copy(), "layout_seed": self.scene.seed}
 
     def _get_extra_state(self):
+        # the randomized fields as they are now (redraw_rate changes them mid-episode)
         return (self._cmd.copy(), list(self._gait), self._collided, self._touching,
-                self.collisions, self._look())
+                self.collisions, ModelDefaults(self.model))
 
     def _set_extra_state(self, extra):
         cmd, gait, self._collided, self._touching, self.collisions, look = extra
         self._cmd, self._gait = cmd.copy(), list(gait)
-        self._set_look(look)
+        look.restore(self.model)
         self._pose_trunk()
-
-    _LOOK = ("light_pos", "light_dir", "light_diffuse", "cam_pos", "cam_quat")
-
-    def _look(self) -> tuple:
-        """The randomized model fields, which ``redraw_rate`` changes mid-episode."""
-        m = self.model
-        return (tuple(getattr(m, name).copy() for name in self._LOOK),
-                m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy())
-
-    def _set_look(self, look: tuple) -> None:
-        fields, ambient, diffuse = look
-        for name, value in zip(self._LOOK, fields):
-            getattr(self.model, name)[:] = value
-        self.model.vis.headlight.ambient, self.model.vis.headlight.diffuse = ambient, diffuse
 
 
 def plan_route(costmap: occ.CostMap, rng, scene: Scene, *, start=None, goal=None) -> np.ndarray:

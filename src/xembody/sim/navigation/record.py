@@ -309,8 +309,9 @@ def record_map(embodiment: str, scene: str, seed: int, out: str | Path, *,
     the image size and ``randomize``. With ``randomize`` (the default) the map is a run like
     any other: its lights and camera jitter are drawn from the seed, as every training and
     evaluation run's are; without it they are the scene's own, which is darker than every
-    drawn look (the fill light is 0.25x the sun's, drawn 0.3-0.75 of full). ``mobile_aloha`` records in ``egg_kitchen``: the route ends facing the
-    table, where the arm takes over. Returns a summary (path, nodes, length, collisions,
+    drawn look (the fill light is 0.25x the sun's, drawn 0.3-0.75 of full).
+    ``mobile_aloha`` records in ``egg_kitchen``: the route ends facing the table, where the
+    arm takes over. Returns a summary (path, nodes, length, collisions,
     success).
     """
     from xembody.deploy.navigator import TopologicalMap
