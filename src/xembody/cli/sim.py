@@ -75,6 +75,13 @@ def register(subparsers) -> None:
                    help="GNM robots only: the lights and the camera jitter are drawn anew this "
                         "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
                         "a map and a later run do (default 0: one draw per trajectory)")
+    p.add_argument("--runs-per-route", type=_positive, default=1, metavar="K",
+                   help="GNM robots only: groups of K consecutive seeds drive one layout's "
+                        "route (the first as usual, the others from a start within 0.15 m / "
+                        "0.1 rad of it, each with its own look and expert noise), so frames of "
+                        "different runs show the same places, as a map and a later run do "
+                        "(for sampling.navigation_place_goal_prob; default 1: a layout per "
+                        "trajectory)")
     p.add_argument("--keep-failures", action="store_true",
                    help="also keep episodes whose expert failed (flagged in episode_metadata)")
     p.add_argument("--episodes-per-shard", type=_positive, default=100,
@@ -171,7 +178,8 @@ def cmd_record(args) -> int:
 
 
 def _refuse_gnm_only_flags(args, who: str) -> None:
-    for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws)):
+    for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
+                        ("--runs-per-route", args.runs_per_route != 1)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
 
@@ -205,7 +213,8 @@ def _record_mobile(args):
     else:
         if args.gps_rate_hz is not None:
             raise ValueError("--gps-rate-hz: only the car records GPS")
-        extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws}
+        extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
+                 "runs_per_route": args.runs_per_route}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

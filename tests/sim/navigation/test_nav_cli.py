@@ -72,6 +72,46 @@ def test_cli_records_redraws_the_same_drive_under_changing_looks(tmp_path):
     assert max(gaps) > 2.0  # later frames under other lights and camera jitter
 
 
+def test_cli_records_runs_per_route_that_pass_the_same_places(tmp_path, capsys):
+    from xembody.data.index import DatasetIndex
+    from xembody.data.places import PlaceTable, read_places
+    from xembody.data.registry import get_spec
+
+    args = ["sim", "record", "--embodiment", "locobot", "--task", "indoor", "--episodes", "4",
+            "--image-size", "24"]
+    assert main([*args, "--out", str(tmp_path / "one")]) == 0
+    assert main([*args, "--out", str(tmp_path / "two"), "--runs-per-route", "2"]) == 0
+    folder = tmp_path / "two" / "sim_locobot_indoor"
+    info = json.loads((folder / "sim_info.json").read_text())
+    assert info["runs_per_route"] == 2
+    seeds = [e["seed"] for e in info["episodes"]]
+    groups = read_places(folder)
+    assert groups == {e["trajectory"]: str(e["layout_seed"]) for e in info["episodes"]}
+    assert all(e["layout_seed"] == e["seed"] - e["seed"] % 2 for e in info["episodes"])
+    steady, grouped = (GnmReader(tmp_path / d / "sim_locobot_indoor") for d in ("one", "two"))
+    poses = {int(r.episode_id.split("_")[1]): grouped.read(r).steps["position"]
+             for refs in grouped.splits().values() for r in refs}
+    plain = {int(r.episode_id.split("_")[1]): steady.read(r).steps["position"]
+             for refs in steady.splits().values() for r in refs}
+    np.testing.assert_array_equal(poses[0], plain[0])  # a group's first run: an ordinary one
+    assert 1 in seeds and 0 in seeds
+    start_gap = np.linalg.norm(poses[1][0] - poses[0][0])
+    assert 0.0 < start_gap < 0.6  # the same route from a start nearby (0.15 m per axis)
+    assert np.linalg.norm(poses[1][-1] - poses[0][-1]) < 0.5  # to the same goal
+    assert not np.allclose(poses[1][0], plain[1][0])  # not seed 1's own route
+    # most of run 1's frames are within 0.2 m / 0.3 rad of a frame of run 0
+    index = DatasetIndex(get_spec("sim_locobot"), folder, use_cache=False, val_fraction=0.0)
+    entries = [e for e in index.entries["train"] + index.entries["val"]]
+    table = PlaceTable(entries, groups, 0.2, 0.3)
+    run1 = next(e for e in entries if e.ref.episode_id == "seed_0000001")
+    matched = [len(table.candidates(run1, t)) > 0 for t in range(run1.length)]
+    assert np.mean(matched) > 0.5
+    for embodiment, task in (("widowx", "two_object_reach"), ("car", "road")):
+        assert main(["sim", "record", "--embodiment", embodiment, "--task", task, "--episodes",
+                     "1", "--out", str(tmp_path / "bad"), "--runs-per-route", "2"]) == 2
+        assert "--runs-per-route" in capsys.readouterr().err
+
+
 def test_cli_record_map_and_expert(tmp_path, capsys):
     out = tmp_path / "hallway"
     assert main(["sim", "record-map", "--embodiment", "jackal", "--scene", "eval_hallway",

@@ -156,11 +156,13 @@ class NavigationEnv(MujocoEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode (the same ``seed`` gives the same episode, bit for bit).
 
-        ``options`` may give ``start`` ``(x, y, yaw)`` and ``goal`` ``(x, y)`` for this episode.
+        ``options`` may give ``start`` ``(x, y, yaw)`` and ``goal`` ``(x, y)`` for this episode,
+        and ``layout_seed`` (this episode's layout, instead of the constructor's or the seed's).
         """
         if seed is None:
             seed = int(self.np_random.integers(2**31))
-        self._load(int(seed) if self.layout_seed is None else self.layout_seed)
+        layout = (options or {}).get("layout_seed", self.layout_seed)
+        self._load(int(seed) if layout is None else int(layout))
         return super().reset(seed=seed, options=options)
 
     def _reset_scene(self, rng, options):

@@ -80,6 +80,7 @@ class NavRecordConfig:
     randomize: bool = True
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
+    runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -89,6 +90,9 @@ class NavRecordConfig:
                 raise ValueError(f"{name}: must be >= 0 per second, got {getattr(self, name)}")
         if self.redraw_rate and not self.randomize:
             raise ValueError("redraw_rate: needs randomize (it redraws the randomization)")
+        if not (isinstance(self.runs_per_route, int) and self.runs_per_route >= 1):
+            raise ValueError(f"runs_per_route: must be an integer >= 1, got "
+                             f"{self.runs_per_route!r}")
 
     def make_env(self):
         from xembody.sim.navigation.env import NavigationEnv
@@ -98,18 +102,49 @@ class NavRecordConfig:
                              redraw_rate=self.redraw_rate)
 
     def record(self, env, seed: int) -> dict:
-        return record_trajectory(env, seed, excursion_rate=self.excursion_rate)
+        return record_trajectory(env, seed, excursion_rate=self.excursion_rate,
+                                 options=route_options(env, seed, self.runs_per_route))
 
 
-def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0) -> dict:
+ROUTE_START_NOISE = (0.15, 0.1)  # m, rad: a later run's start off the route's (as map_env's)
+
+
+def route_options(env, seed: int, runs_per_route: int) -> dict:
+    """The reset options of episode ``seed`` when groups of ``runs_per_route`` consecutive
+    seeds drive one route: the group's first seed ``f`` is an ordinary episode (layout and
+    route of seed ``f``); the others drive that layout from the same goal, starting within
+    :data:`ROUTE_START_NOISE` of its start, each with its own look and expert noise. That is
+    what a map and a later run of it are to each other, so frames of different runs show the
+    same places (:mod:`xembody.data.places`). ``{}`` when ``runs_per_route`` is 1.
+    """
+    first = seed - seed % runs_per_route
+    if runs_per_route == 1 or seed == first:
+        return {}
+    env.reset(seed=first)  # the group's route, planned as for its first run
+    start, goal = env.start_pose.copy(), env.goal.copy()
+    rng = np.random.default_rng([seed, 0x5EED])
+    noisy = start
+    for _ in range(20):  # a start the planner accepts: in the robot's free space
+        draw = start + np.r_[rng.normal(0.0, ROUTE_START_NOISE[0], 2),
+                             rng.normal(0.0, ROUTE_START_NOISE[1])]
+        if env.costmap.free[env.costmap.grid.cell(draw[:2])]:
+            noisy = draw
+            break
+    noisy[2] = math.remainder(noisy[2], 2 * math.pi)
+    return {"layout_seed": first, "start": noisy, "goal": goal}
+
+
+def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
+                      options: dict | None = None) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second, see
-    :mod:`.expert`); its 4 Hz frames and true poses.
+    :mod:`.expert`; ``options`` as :meth:`~.env.NavigationEnv.reset`'s); its 4 Hz frames and
+    true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
     "images": uint8 [T, H, W, 3], "episode_metadata": {seed, success, collisions,
     length_m, layout_seed}}``; ``success`` = the goal was reached without a collision.
     """
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     expert = env.make_expert(excursion_rate=excursion_rate)
     images, poses, speeds = [obs["image"]], [info["pose"]], [0.0]
     while not expert.done and env.steps < env.max_steps:
@@ -139,7 +174,7 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
-            "seed_start": seed_start,
+            "runs_per_route": config.runs_per_route, "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
@@ -177,24 +212,30 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        workers: int = 1, seed_start: int = 0,
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
-                       keep_failures: bool = False,
+                       runs_per_route: int = 1, keep_failures: bool = False,
                        overwrite: bool = False, progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
     data, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
-    see :class:`~.env.NavigationEnv`); returns the dataset folder."""
+    see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
+    layout's route, see :func:`route_options`); returns the dataset folder.
+
+    ``places.json`` (:mod:`xembody.data.places`) groups the trajectories by layout: the poses
+    of one layout's runs share its frame."""
     from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
+    from xembody.data.places import write_places
 
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate)
+                             redraw_rate, runs_per_route)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
     try:
         splits: dict[str, list[str]] = {"train": [], "test": []}
+        layouts: dict[str, int] = {}
 
         def write(i: int, episode: dict) -> tuple[dict, np.ndarray]:
             meta = episode["episode_metadata"]
@@ -202,10 +243,12 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
             write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
                                  episode["images"])
             splits["test" if _split_of(i) else "train"].append(traj)
+            layouts[traj] = meta["layout_seed"]
             return {"trajectory": traj, **meta}, episode["position"]
 
         _record_into(stage, name, config, episodes, write, seed_start=seed_start,
                      workers=workers, keep_failures=keep_failures, progress=progress)
+        write_places(stage / name, layouts)
         write_gnm_splits(stage, name, splits)
         # the split files first: the dataset folder appearing is the commit point
         replace_dir(stage / "data_splits" / name, _mkparent(out_dir / "data_splits" / name))
