@@ -28,6 +28,7 @@ from xembody.data.episode import DataError, Episode, EpisodeRef
 from xembody.data.formats import open_dataset
 from xembody.data.formats.base import DatasetReader
 from xembody.data.normalization import ActionStats, cache_dir_for, compute_stats
+from xembody.data.places import PlaceTable, read_places
 from xembody.data.registry.spec import DatasetSpec
 
 log = logging.getLogger(__name__)
@@ -95,6 +96,7 @@ class DatasetIndex:
         self.short_episodes = short_episodes
         self._episode_cache_size = episode_cache
         self._episode_cache: OrderedDict[tuple, Episode] = OrderedDict()
+        self._place_tables: dict[tuple[float, float], PlaceTable | None] = {}
         options = dict(spec.source.reader_options)
         self.reader: DatasetReader = open_dataset(self.path, spec.format, skip_bad=skip_bad, **options)
         self.skipped: list[str] = []
@@ -235,6 +237,21 @@ class DatasetIndex:
         return True
 
     # ----------------------------------------------------------------------------- reading
+    def place_table(self, radius_m: float, yaw_rad: float) -> PlaceTable | None:
+        """The training episodes' frames by place (:mod:`xembody.data.places`), built on first
+        use; None when the dataset has no ``places.json`` or no two episodes share a frame."""
+        key = (float(radius_m), float(yaw_rad))
+        tables = self._place_tables
+        if key not in tables:
+            groups = read_places(self.path)
+            table = None if groups is None else PlaceTable(self.entries["train"], groups, *key)
+            if table is None or not len(table):
+                log.info("%s: no trajectories share a frame (%s): no place goals", self.name,
+                         "no places.json" if groups is None else "every group has one run")
+                table = None
+            tables[key] = table
+        return tables[key]
+
     def episode(self, entry: EpisodeEntry) -> Episode:
         """Read (or reuse from this process's small cache) the episode of ``entry``."""
         key = (entry.ref.split, entry.ref.index)
@@ -251,6 +268,7 @@ class DatasetIndex:
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_episode_cache"] = OrderedDict()  # workers start with an empty cache
+        state["_place_tables"] = {}  # ... and build their place tables when they need them
         return state
 
     def num_episodes(self, split: str = "train") -> int:

@@ -48,6 +48,16 @@ class SamplingConfig:
             same episode, the look-alike views a map's neighbours are. An episode with no
             frame that far gives an ordinary goal. 0 (the default) draws nothing extra from
             the generator, so existing sample streams are unchanged.
+        navigation_place_goal_prob: share of navigation samples whose goal (t+g, drawn as
+            usual) is replaced by a frame of ANOTHER trajectory taken where this one is at
+            t+g (within ``navigation_place_radius``), with the same label g and this
+            trajectory's actions: a map is one run and the robot another, and a head trained
+            only on pairs from one run matches frames of one run (:mod:`xembody.data.places`).
+            Needs a dataset whose trajectories share a frame (``places.json``, written by
+            ``xembody sim record --runs-per-route``); elsewhere, and where no other run passed
+            that place, the goal stays. 0 (the default) draws nothing extra.
+        navigation_place_radius: (metres, radians): another run's frame is at the place when
+            its pose is within this distance and heading.
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
         image_size: (height, width) of every image after the aspect-preserving resize.
         views: ``all`` (a camera drawn uniformly per sample among the spec's usable views) or
@@ -67,6 +77,8 @@ class SamplingConfig:
     goal_max: int = 40
     navigation_goal_range: tuple[int, int] | None = None
     navigation_far_goal_prob: float = 0.0
+    navigation_place_goal_prob: float = 0.0
+    navigation_place_radius: tuple[float, float] = (0.2, 0.3)
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
     views: Literal["all", "wrist_only"] = "all"
@@ -91,6 +103,13 @@ class SamplingConfig:
         if not 0.0 <= self.navigation_far_goal_prob < 1.0:
             raise ConfigError(f"navigation_far_goal_prob: must be in [0, 1), got "
                               f"{self.navigation_far_goal_prob}")
+        if not 0.0 <= self.navigation_place_goal_prob <= 1.0:
+            raise ConfigError(f"navigation_place_goal_prob: must be in [0, 1], got "
+                              f"{self.navigation_place_goal_prob}")
+        if len(self.navigation_place_radius) != 2 or not all(
+                v > 0 for v in self.navigation_place_radius):
+            raise ConfigError(f"navigation_place_radius: need (metres > 0, radians > 0), got "
+                              f"{list(self.navigation_place_radius)}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
         if min(self.image_size) < 8:
@@ -128,8 +147,9 @@ def draw_sample(
 
     Returns the dict of DESIGN.md: ``obs`` uint8 [C+1, H, W, 3], ``goal`` uint8 [H, W, 3],
     ``goal_mask`` bool, ``actions`` float32 [K, 7] (normalized), ``action_pad`` bool [K],
-    ``distance`` float32 (steps), plus ``t``, ``goal_index`` and ``camera_id`` (the camera's
-    position in the spec's camera list) for analysis and debugging.
+    ``distance`` float32 (steps), plus ``t``, ``goal_index`` (the goal's frame in its episode:
+    another one for a place goal) and ``camera_id`` (the camera's position in the spec's camera
+    list) for analysis and debugging.
     ``dataset_id``/``domain_id`` are added by the mixture.
     """
     cameras = usable_cameras(index, entry, config.views)
@@ -145,21 +165,34 @@ def draw_sample(
     goal_mask = bool(rng.random() < config.goal_mask_prob)
     distance = goal_index - t
     raw, pad = entry.actions.chunk(t, config.chunk_size)
+    far = None
     if (index.spec.is_navigation and config.navigation_far_goal_prob > 0
             and rng.random() < config.navigation_far_goal_prob):
         far = _far_goal(t, entry.length, goal_max, rng)
         if far is not None:
             goal_index, distance, goal_mask = far, goal_max, False
             pad = np.ones_like(pad)
+    goal_entry = entry
+    if (far is None and index.spec.is_navigation and config.navigation_place_goal_prob > 0
+            and rng.random() < config.navigation_place_goal_prob):
+        table = index.place_table(*config.navigation_place_radius)
+        match = table.match(entry, goal_index, rng) if table is not None else None
+        if match is not None and camera in match[0].cameras:
+            goal_entry, goal_index = match
 
-    frames_wanted = history_indices(t, config.context) + [goal_index]
+    history = history_indices(t, config.context)
     episode = index.episode(entry)
-    unique = sorted(set(frames_wanted))
-    decoded = dict(zip(unique, episode.camera(camera).decode_many(unique)))
-    images = {i: preprocess_image(decoded[i], config.image_size) for i in unique}
+    wanted = sorted(set(history + ([goal_index] if goal_entry is entry else [])))
+    decoded = dict(zip(wanted, episode.camera(camera).decode_many(wanted)))
+    images = {i: preprocess_image(decoded[i], config.image_size) for i in wanted}
+    if goal_entry is entry:
+        goal = images[goal_index]
+    else:
+        other = index.episode(goal_entry).camera(camera).decode_many([goal_index])[0]
+        goal = preprocess_image(other, config.image_size)
     return {
-        "obs": np.stack([images[i] for i in frames_wanted[:-1]]),
-        "goal": images[goal_index],
+        "obs": np.stack([images[i] for i in history]),
+        "goal": goal,
         "goal_mask": np.bool_(goal_mask),
         "actions": index.stats.normalize(raw),
         "action_pad": pad,
