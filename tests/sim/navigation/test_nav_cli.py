@@ -80,7 +80,8 @@ def test_cli_records_runs_per_route_that_pass_the_same_places(tmp_path, capsys):
     args = ["sim", "record", "--embodiment", "locobot", "--task", "indoor", "--episodes", "4",
             "--image-size", "24"]
     assert main([*args, "--out", str(tmp_path / "one")]) == 0
-    assert main([*args, "--out", str(tmp_path / "two"), "--runs-per-route", "2"]) == 0
+    assert main([*args[:-3], "20", *args[-2:], "--out", str(tmp_path / "two"),
+                 "--runs-per-route", "2"]) == 0
     folder = tmp_path / "two" / "sim_locobot_indoor"
     info = json.loads((folder / "sim_info.json").read_text())
     assert info["runs_per_route"] == 2
@@ -94,6 +95,11 @@ def test_cli_records_runs_per_route_that_pass_the_same_places(tmp_path, capsys):
     plain = {int(r.episode_id.split("_")[1]): steady.read(r).steps["position"]
              for refs in steady.splits().values() for r in refs}
     np.testing.assert_array_equal(poses[0], plain[0])  # a group's first run: an ordinary one
+    # every tenth layout is held out with all its runs: no held-out run shares training places
+    test = {r.episode_id for r in grouped.splits()["test"]}
+    layouts = list(dict.fromkeys(groups.values()))
+    assert len(layouts) >= 10 and test
+    assert test == {t for t, g in groups.items() if layouts.index(g) % 10 == 9}
     assert 1 in seeds and 0 in seeds
     start_gap = np.linalg.norm(poses[1][0] - poses[0][0])
     assert 0.0 < start_gap < 0.6  # the same route from a start nearby (0.15 m per axis)

@@ -22,7 +22,8 @@
 
 Trajectory ``i`` is the ``i``-th seed from ``seed_start`` whose expert reached the goal without
 a collision (``keep_failures`` keeps every seed). Every tenth trajectory (index 9, 19, ...)
-goes to the ``test`` split (GNM) or ``val`` split (BDD100K). Datasets are assembled in a
+goes to the ``test`` split (GNM) or ``val`` split (BDD100K); with ``runs_per_route`` (GNM),
+every tenth layout, with all its runs. Datasets are assembled in a
 hidden temporary folder and renamed into place when complete. Recording uses the same worker
 pool as the arm recordings (:func:`xembody.sim.record.record_episodes`), so the output does
 not depend on ``workers``.
@@ -236,13 +237,19 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     try:
         splits: dict[str, list[str]] = {"train": [], "test": []}
         layouts: dict[str, int] = {}
+        held_out: dict[int, bool] = {}  # layout -> its runs are in the test split
 
         def write(i: int, episode: dict) -> tuple[dict, np.ndarray]:
             meta = episode["episode_metadata"]
             traj = f"seed_{meta['seed']:07d}"
             write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
                                  episode["images"])
-            splits["test" if _split_of(i) else "train"].append(traj)
+            # a layout's runs go to one split: a held-out run must not share its places with
+            # training runs (with runs_per_route 1, trajectory i's layout is the i-th)
+            layout = meta["layout_seed"]
+            if layout not in held_out:
+                held_out[layout] = _split_of(len(held_out))
+            splits["test" if held_out[layout] else "train"].append(traj)
             layouts[traj] = meta["layout_seed"]
             return {"trajectory": traj, **meta}, episode["position"]
 
