@@ -26,9 +26,8 @@ def _run(dataset, name, *, y, yaw=0.0, shade):
     write_gnm_trajectory(dataset / name, np.column_stack([x, np.full(T, y)]), np.full(T, yaw), images)
 
 
-@pytest.fixture
-def runs(tmp_path):
-    dataset = tmp_path / "sim_locobot_indoor"
+def write_place_runs(dataset):
+    """Five straight runs (module helpers' layout); a and b pass the same places."""
     _run(dataset, "a", y=0.0, shade=0)          # the run the samples are cut from
     _run(dataset, "b", y=0.05, shade=50)        # same layout, 5 cm aside: matches
     _run(dataset, "c", y=0.5, shade=100)        # same layout, 0.5 m aside: too far
@@ -36,6 +35,11 @@ def runs(tmp_path):
     _run(dataset, "e", y=0.0, shade=190)        # the same poses in another layout
     write_places(dataset, {"a": 0, "b": 0, "c": 0, "d": 0, "e": 1})
     return dataset
+
+
+@pytest.fixture
+def runs(tmp_path):
+    return write_place_runs(tmp_path / "sim_locobot_indoor")
 
 
 def _index(path):

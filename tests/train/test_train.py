@@ -138,8 +138,55 @@ def test_validation_reports_each_domain(tmp_path):
     assert {k.split("/")[0] for k in out if "/" in k} == set(seen)
     for prefix, rows in [("", torch.ones_like(domain, dtype=torch.bool))] + [
             (f"{d}/", domain == DOMAINS.index(d)) for d in seen]:
+        assert "distance_mae_place" not in out  # no dataset with runs through one place
         mse = (actions ** 2).mean(-1)[valid & rows[:, None]].mean()
         for name in ("goal", "no_goal"):  # a zero policy ignores the goal
             assert out[f"{prefix}action_mse_{name}"] == pytest.approx(float(mse), rel=1e-5)
             assert out[f"{prefix}distance_mae_{name}"] == pytest.approx(
                 float(distance[rows].abs().mean()), rel=1e-5)
+
+
+class GoalShadePolicy(ZeroPolicy):
+    """Reads the goal image's mean grey level as the distance."""
+
+    def encode(self, obs, goal, goal_mask):
+        return goal.float().mean(dim=(1, 2, 3))[:, None]
+
+    def predict_distance(self, z):
+        return z[:, 0]
+
+
+def test_validation_reads_distances_to_other_held_out_runs_at_the_place(tmp_path):
+    from tests.data.test_places import write_place_runs
+
+    from xembody.data.formats.gnm import write_gnm_splits
+    from xembody.data.loader import make_loader
+    from xembody.data.mixture import Mixture, MixtureConfig, MixtureEntry
+    from xembody.data.sampling import SamplingConfig
+    from xembody.train.loop import Runtime, validate
+
+    write_place_runs(tmp_path / "sim_locobot_indoor")
+    write_gnm_splits(tmp_path, "sim_locobot_indoor", {"train": ["c", "e"],
+                                                      "test": ["a", "b", "d"]})
+    mixture = Mixture(MixtureConfig(data_root=str(tmp_path), datasets=[
+        MixtureEntry(spec="sim_locobot", name="sim_locobot_indoor", path="sim_locobot_indoor")]),
+        SamplingConfig(context=1, chunk_size=8, navigation_goal_range=(0, 5),
+                       navigation_place_radius=(0.08, 0.3), image_size=(16, 16),
+                       short_episodes="keep"), use_cache=False)
+    assert mixture.has_place_goals("val") and not mixture.has_place_goals("train")
+    cfg = config(tmp_path / "run", "val_samples=32")
+    out = validate(GoalShadePolicy(), mixture, cfg, Runtime(0, 1, 0, torch.device("cpu"), None), 8)
+    place = mixture.with_sampling(navigation_place_goal_prob=1.0, goal_mask_prob=0.0)
+    loader, _ = make_loader(place, 8, seed=cfg.seed, split="val", num_samples=32)
+    batches = list(loader)
+    rows = torch.cat([b["place_goal"] for b in batches])
+    assert rows.float().mean() > 0.5  # a and b pass the same places (0.05 m apart)
+    shade = torch.cat([b["goal"].float().mean(dim=(1, 2, 3)) for b in batches])[rows]
+    distance = torch.cat([b["distance"] for b in batches])[rows]
+    expected = float((shade - distance).abs().mean())
+    assert out["distance_mae_place"] == pytest.approx(expected, rel=1e-5)
+    assert out["navigation/distance_mae_place"] == pytest.approx(expected, rel=1e-5)
+    # the ordinary pass kept its own-run goals: the same samples as with place goals off
+    own = mixture.with_sampling(navigation_place_goal_prob=0.0)
+    loader, _ = make_loader(own, 8, seed=cfg.seed, split="val", num_samples=32)
+    assert not any(bool(b["place_goal"].any()) for b in loader)

@@ -96,7 +96,7 @@ class DatasetIndex:
         self.short_episodes = short_episodes
         self._episode_cache_size = episode_cache
         self._episode_cache: OrderedDict[tuple, Episode] = OrderedDict()
-        self._place_tables: dict[tuple[float, float], PlaceTable | None] = {}
+        self._place_tables: dict[tuple[float, float, str], PlaceTable | None] = {}
         options = dict(spec.source.reader_options)
         self.reader: DatasetReader = open_dataset(self.path, spec.format, skip_bad=skip_bad, **options)
         self.skipped: list[str] = []
@@ -237,17 +237,19 @@ class DatasetIndex:
         return True
 
     # ----------------------------------------------------------------------------- reading
-    def place_table(self, radius_m: float, yaw_rad: float) -> PlaceTable | None:
-        """The training episodes' frames by place (:mod:`xembody.data.places`), built on first
-        use; None when the dataset has no ``places.json`` or no two episodes share a frame."""
-        key = (float(radius_m), float(yaw_rad))
+    def place_table(self, radius_m: float, yaw_rad: float,
+                    split: str = "train") -> PlaceTable | None:
+        """The frames of ``split``'s episodes by place (:mod:`xembody.data.places`; a split's
+        episodes are matched among themselves only), built on first use; None when the dataset
+        has no ``places.json`` or no two of those episodes share a frame."""
+        key = (float(radius_m), float(yaw_rad), split)
         tables = self._place_tables
         if key not in tables:
             groups = read_places(self.path)
-            table = None if groups is None else PlaceTable(self.entries["train"], groups, *key)
+            table = None if groups is None else PlaceTable(self.entries[split], groups, *key[:2])
             if table is None or not len(table):
-                log.info("%s: no trajectories share a frame (%s): no place goals", self.name,
-                         "no places.json" if groups is None else "every group has one run")
+                log.info("%s: no %s trajectories share a frame (%s): no place goals", self.name,
+                         split, "no places.json" if groups is None else "one run per group")
                 table = None
             tables[key] = table
         return tables[key]

@@ -14,6 +14,8 @@ deterministic for any number of workers and ranks, and resumable from a sample p
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,6 +177,21 @@ class Mixture:
                                        [ix.num_episodes("train") for ix in self.indexes])
         self._tables = {split: self._step_table(split) for split in ("train", "val")}
 
+    def with_sampling(self, **changes) -> Mixture:
+        """This mixture (the same opened indexes) cutting samples with ``changes`` to its
+        sampling config, e.g. ``navigation_place_goal_prob=1.0`` for a validation pass."""
+        other = copy.copy(self)
+        other.sampling = dataclasses.replace(self.sampling, **changes)
+        other.sampling.validate()
+        return other
+
+    def has_place_goals(self, split: str) -> bool:
+        """Whether some navigation dataset has two runs through the same place in ``split``
+        (``places.json``, :mod:`xembody.data.places`)."""
+        radius = self.sampling.navigation_place_radius
+        return any(ix.spec.is_navigation and ix.place_table(*radius, split=split) is not None
+                   for ix in self.indexes)
+
     def _check_views(self, index: DatasetIndex) -> None:
         if self.sampling.views == "wrist_only" and not index.spec.is_navigation:
             if "wrist" not in index.spec.roles():
@@ -236,7 +253,7 @@ class Mixture:
         e = int(np.searchsorted(table, step, side="right"))
         t = step - (int(table[e - 1]) if e > 0 else 0)
         index = self.indexes[d]
-        sample = draw_sample(index, index.entries[split][e], t, rng, self.sampling)
+        sample = draw_sample(index, index.entries[split][e], t, rng, self.sampling, split)
         augment = self.sampling.augment
         if split == "train" and augment.applies_to(index.spec.is_navigation):
             sample = augment_sample(sample, augment, rng)

@@ -142,14 +142,16 @@ def draw_sample(
     t: int,
     rng: np.random.Generator,
     config: SamplingConfig,
+    split: str = "train",
 ) -> dict[str, np.ndarray]:
     """Build one training sample of episode ``entry`` at step ``t``.
 
     Returns the dict of DESIGN.md: ``obs`` uint8 [C+1, H, W, 3], ``goal`` uint8 [H, W, 3],
     ``goal_mask`` bool, ``actions`` float32 [K, 7] (normalized), ``action_pad`` bool [K],
     ``distance`` float32 (steps), plus ``t``, ``goal_index`` (the goal's frame in its episode:
-    another one for a place goal) and ``camera_id`` (the camera's position in the spec's camera
-    list) for analysis and debugging.
+    another one for a place goal), ``place_goal`` bool (the goal is another run's frame) and
+    ``camera_id`` (the camera's position in the spec's camera list) for analysis and debugging.
+    ``split``: the split ``entry`` is in; place goals come from that split's episodes only.
     ``dataset_id``/``domain_id`` are added by the mixture.
     """
     cameras = usable_cameras(index, entry, config.views)
@@ -175,7 +177,7 @@ def draw_sample(
     goal_entry = entry
     if (far is None and index.spec.is_navigation and config.navigation_place_goal_prob > 0
             and rng.random() < config.navigation_place_goal_prob):
-        table = index.place_table(*config.navigation_place_radius)
+        table = index.place_table(*config.navigation_place_radius, split=split)
         match = table.match(entry, goal_index, rng) if table is not None else None
         if match is not None and camera in match[0].cameras:
             goal_entry, goal_index = match
@@ -200,6 +202,7 @@ def draw_sample(
         "camera_id": np.int64([c.key for c in index.spec.cameras].index(camera)),
         "t": np.int64(t),
         "goal_index": np.int64(goal_index),
+        "place_goal": np.bool_(goal_entry is not entry),
     }
 
 

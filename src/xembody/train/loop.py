@@ -153,10 +153,15 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
     Keys ``action_mse_goal``, ``action_mse_no_goal``, ``distance_mae_goal``,
     ``distance_mae_no_goal`` cover every sample; the same four prefixed by a domain
     (``manipulation/action_mse_goal`` ...) cover that domain's samples, so one can see in
-    which domain the policy uses the goal (shown < hidden) and in which it ignores it.
+    which domain the policy uses the goal (shown < hidden) and in which it ignores it. These
+    samples never take place goals. Where held-out runs pass the same places
+    (:mod:`xembody.data.places`), ``distance_mae_place`` and ``navigation/distance_mae_place``
+    are the distance MAE, goal shown, with the goal image taken from ANOTHER held-out run at
+    the place (what a map is to the run navigating by it), over ``val_samples`` more samples.
     """
     model.eval()
-    loader, _ = make_loader(mixture, batch_size, seed=config.seed, split="val",
+    own = mixture.with_sampling(navigation_place_goal_prob=0.0)
+    loader, _ = make_loader(own, batch_size, seed=config.seed, split="val",
                             num_samples=config.val_samples, num_workers=0)
     sums: dict[str, float] = {}
 
@@ -186,7 +191,6 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
         for prefix, rows in groups:
             add(f"{prefix}steps", (valid & rows[:, None]).sum())
             add(f"{prefix}samples", rows.sum())
-    model.train()
     out = {}
     for prefix in dict.fromkeys(k.rpartition("/")[0] for k in sums):
         prefix = f"{prefix}/" if prefix else ""
@@ -195,7 +199,39 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
                                                  / max(1.0, sums[f"{prefix}steps"]))
             out[f"{prefix}distance_mae_{name}"] = (sums[f"{prefix}distance_mae_{name}"]
                                                    / max(1.0, sums[f"{prefix}samples"]))
+    if mixture.has_place_goals("val"):
+        out.update(_place_distance_error(model, mixture, config, runtime, batch_size))
+    model.train()
     return out
+
+
+def _place_distance_error(model, mixture: Mixture, config: TrainConfig, runtime: Runtime,
+                          batch_size: int) -> dict[str, float]:
+    """Distance MAE (steps) on held-out samples whose goal is another held-out run's frame at
+    the place (:func:`validate`); every such sample is a navigation one."""
+    place = mixture.with_sampling(navigation_place_goal_prob=1.0, navigation_far_goal_prob=0.0,
+                                  goal_mask_prob=0.0)
+    loader, _ = make_loader(place, batch_size, seed=config.seed, split="val",
+                            num_samples=config.val_samples, num_workers=0)
+    sums: dict[str, list[float]] = {}  # key prefix -> [error sum, samples]
+    for batch in loader:
+        batch = _to_device(batch, runtime.device)
+        rows = batch["place_goal"]
+        if not bool(rows.any()):
+            continue
+        with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
+                            enabled=runtime.amp_dtype is not None):
+            z = model.encode(batch["obs"][rows], batch["goal"][rows], batch["goal_mask"][rows])
+            distance = model.predict_distance(z).float()
+        err = (distance - batch["distance"][rows]).abs()
+        domain = batch["domain_id"][rows]
+        for prefix, keep in [("", torch.ones_like(domain, dtype=torch.bool))] + [
+                (f"{name}/", domain == i) for i, name in enumerate(DOMAINS)]:
+            if bool(keep.any()):
+                acc = sums.setdefault(prefix, [0.0, 0])
+                acc[0] += float(err[keep].sum())
+                acc[1] += int(keep.sum())
+    return {f"{prefix}distance_mae_place": total / count for prefix, (total, count) in sums.items()}
 
 
 class Logger:
