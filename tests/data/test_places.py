@@ -75,8 +75,8 @@ def test_place_goals_come_from_another_run_at_the_place_with_this_runs_label(run
     table = PlaceTable(index.entries["train"], read_places(runs), 0.6, 0.3)
     owners = {index.entries["train"][i].ref.episode_id for i, _ in table.candidates(a, t)}
     assert owners == {"b", "c"}
-    steps = {int(s) for _, s in table.candidates(a, t)}
-    assert steps == {t - 5, t - 4, t - 3, t - 2, t - 1, t, t + 1, t + 2, t + 3, t + 4, t + 5}
+    # of each run's frames within 0.6 m (steps t-5 .. t+5), the one level with a's pose
+    assert sorted(int(s) for _, s in table.candidates(a, t)) == [t, t]
 
 
 def test_without_places_or_a_match_the_goal_is_this_runs_own_frame(runs):

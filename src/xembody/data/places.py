@@ -5,7 +5,9 @@ goal images come from the map's run, the history from the robot's. Trained only 
 one trajectory, the distance head matches frames of one run (docs/eval.md, layer 7). Where a
 dataset's trajectories share a world frame, a training goal can instead be a frame of ANOTHER
 trajectory taken where this one is ``k`` steps later (within a radius and a heading), labelled
-``k`` steps, with this trajectory's actions: the place is the same, the run is not.
+``k`` steps, with this trajectory's actions: the place is the same, the run is not. Of each
+other run's frames there, the one nearest along the heading is taken, so the label holds to
+about half a step.
 
 Which trajectories share a frame is a fact of the recording, not of any format, so it lives
 in a sidecar beside the trajectories, ``places.json``::
@@ -106,8 +108,10 @@ class PlaceTable:
         return len(self._where)
 
     def candidates(self, entry, step: int) -> np.ndarray:
-        """``(entry index, step)`` [M, 2] of the other runs' frames at ``entry``'s pose of
-        ``step``."""
+        """``(entry index, step)`` [M, 2]: per other run with frames within the radius and
+        heading of ``entry``'s pose at ``step``, the one least far ahead of or behind that pose
+        along its heading. A frame a few centimetres aside shows the place; one 0.2 m ahead
+        would be 2-3 steps off the label (LoCoBot drives 0.08 m per step)."""
         found = self._where.get(entry.ref.episode_id)
         if found is None:
             return np.zeros((0, 2), dtype=np.int64)
@@ -115,9 +119,16 @@ class PlaceTable:
         a = entry.actions
         x, y, yaw = a.positions[step, 0], a.positions[step, 1], a.yaw[step]
         poses, frames = self._poses[slot], self._frames[slot]
-        near = np.hypot(poses[:, 0] - x, poses[:, 1] - y) < self.radius_m
+        dx, dy = poses[:, 0] - x, poses[:, 1] - y
         turn = np.abs(np.remainder(poses[:, 2] - yaw + math.pi, 2 * math.pi) - math.pi)
-        return frames[near & (turn < self.yaw_rad) & (frames[:, 0] != owner)]
+        keep = np.flatnonzero((np.hypot(dx, dy) < self.radius_m) & (turn < self.yaw_rad)
+                              & (frames[:, 0] != owner))
+        if len(keep) == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        along = np.abs(dx[keep] * math.cos(yaw) + dy[keep] * math.sin(yaw))
+        keep = keep[np.lexsort((along, frames[keep, 0]))]  # by run, then least along-track
+        first = np.r_[True, frames[keep[1:], 0] != frames[keep[:-1], 0]]
+        return frames[keep[first]]
 
     def match(self, entry, step: int, rng: np.random.Generator):
         """One of :meth:`candidates`, uniformly: ``(entry, step)``, or None when there is none."""
