@@ -94,6 +94,13 @@ def test_without_places_or_a_match_the_goal_is_this_runs_own_frame(runs):
         s = draw_sample(index, a, 10, np.random.default_rng(i), tight)
         np.testing.assert_array_equal(s["goal"], _frame(index, a, int(s["goal_index"])))
 
+    # a hidden goal is never another run's: nothing is read for a frame the model never sees
+    hidden = SamplingConfig(**{**place.__dict__, "goal_mask_prob": 1.0})
+    for i in range(10):
+        s = draw_sample(index, a, 10, np.random.default_rng(i), hidden)
+        assert s["goal_mask"] and not s["place_goal"]
+        np.testing.assert_array_equal(s["goal"], _frame(index, a, int(s["goal_index"])))
+
     (runs / "places.json").unlink()
     index = _index(runs)
     a = next(e for e in index.entries["train"] if e.ref.episode_id == "a")

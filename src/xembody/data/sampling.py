@@ -55,7 +55,8 @@ class SamplingConfig:
             only on pairs from one run matches frames of one run (:mod:`xembody.data.places`).
             Needs a dataset whose trajectories share a frame (``places.json``, written by
             ``xembody sim record --runs-per-route``); elsewhere, and where no other run passed
-            that place, the goal stays. 0 (the default) draws nothing extra.
+            that place, the goal stays, as it does for goals hidden from the model. 0 (the
+            default) draws nothing extra.
         navigation_place_radius: (metres, radians): another run's frame is at the place when
             its pose is within this distance and heading.
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
@@ -175,7 +176,9 @@ def draw_sample(
             goal_index, distance, goal_mask = far, goal_max, False
             pad = np.ones_like(pad)
     goal_entry = entry
-    if (far is None and index.spec.is_navigation and config.navigation_place_goal_prob > 0
+    # a hidden goal is never seen: no other run's episode is read for it
+    if (far is None and not goal_mask and index.spec.is_navigation
+            and config.navigation_place_goal_prob > 0
             and rng.random() < config.navigation_place_goal_prob):
         table = index.place_table(*config.navigation_place_radius, split=split)
         match = table.match(entry, goal_index, rng) if table is not None else None

@@ -172,10 +172,7 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
     for batch in loader:
         batch = _to_device(batch, runtime.device)
         valid = ~batch["action_pad"]
-        groups = [("", torch.ones_like(valid[:, 0]))]
-        if "domain_id" in batch:
-            groups += [(f"{domain}/", batch["domain_id"] == i) for i, domain in enumerate(DOMAINS)
-                       if bool((batch["domain_id"] == i).any())]
+        groups = _domain_rows(batch.get("domain_id"), valid)
         for name, hidden in (("goal", False), ("no_goal", True)):
             mask = torch.full_like(batch["goal_mask"], hidden)
             with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
@@ -205,6 +202,17 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
     return out
 
 
+def _domain_rows(domain_id: torch.Tensor | None,
+                 like: torch.Tensor) -> list[tuple[str, torch.Tensor]]:
+    """The groups validation reports over a batch of ``len(like)`` rows: ``("", every row)``
+    and, per domain present in ``domain_id`` (when given), ``("<domain>/", its rows)``."""
+    groups = [("", torch.ones(len(like), dtype=torch.bool, device=like.device))]
+    if domain_id is not None:
+        groups += [(f"{domain}/", domain_id == i) for i, domain in enumerate(DOMAINS)
+                   if bool((domain_id == i).any())]
+    return groups
+
+
 def _place_distance_error(model, mixture: Mixture, config: TrainConfig, runtime: Runtime,
                           batch_size: int) -> dict[str, float]:
     """Distance MAE (steps) on held-out samples whose goal is another held-out run's frame at
@@ -224,13 +232,10 @@ def _place_distance_error(model, mixture: Mixture, config: TrainConfig, runtime:
             z = model.encode(batch["obs"][rows], batch["goal"][rows], batch["goal_mask"][rows])
             distance = model.predict_distance(z).float()
         err = (distance - batch["distance"][rows]).abs()
-        domain = batch["domain_id"][rows]
-        for prefix, keep in [("", torch.ones_like(domain, dtype=torch.bool))] + [
-                (f"{name}/", domain == i) for i, name in enumerate(DOMAINS)]:
-            if bool(keep.any()):
-                acc = sums.setdefault(prefix, [0.0, 0])
-                acc[0] += float(err[keep].sum())
-                acc[1] += int(keep.sum())
+        for prefix, keep in _domain_rows(batch["domain_id"][rows], err):
+            acc = sums.setdefault(prefix, [0.0, 0])
+            acc[0] += float(err[keep].sum())
+            acc[1] += int(keep.sum())
     return {f"{prefix}distance_mae_place": total / count for prefix, (total, count) in sums.items()}
 
 

@@ -31,6 +31,7 @@ not depend on ``workers``.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import shutil
@@ -121,10 +122,9 @@ def route_options(env, seed: int, runs_per_route: int) -> dict:
     first = seed - seed % runs_per_route
     if runs_per_route == 1 or seed == first:
         return {}
-    env.reset(seed=first)  # the group's route, planned as for its first run
-    start, goal = env.start_pose.copy(), env.goal.copy()
+    start, goal = _group_route(env, first)
     rng = np.random.default_rng([seed, 0x5EED])
-    noisy = start
+    noisy = start.copy()
     for _ in range(20):  # a start the planner accepts: in the robot's free space
         draw = start + np.r_[rng.normal(0.0, ROUTE_START_NOISE[0], 2),
                              rng.normal(0.0, ROUTE_START_NOISE[1])]
@@ -132,7 +132,14 @@ def route_options(env, seed: int, runs_per_route: int) -> dict:
             noisy = draw
             break
     noisy[2] = math.remainder(noisy[2], 2 * math.pi)
-    return {"layout_seed": first, "start": noisy, "goal": goal}
+    return {"layout_seed": first, "start": noisy, "goal": goal.copy()}
+
+
+@functools.lru_cache(maxsize=1)  # a worker records a group's runs one after another
+def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
+    """Start pose and goal of the route of seed ``first`` (planned as for its own run)."""
+    env.reset(seed=first)
+    return env.start_pose.copy(), env.goal.copy()
 
 
 def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
@@ -250,7 +257,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
             if layout not in held_out:
                 held_out[layout] = _split_of(len(held_out))
             splits["test" if held_out[layout] else "train"].append(traj)
-            layouts[traj] = meta["layout_seed"]
+            layouts[traj] = layout
             return {"trajectory": traj, **meta}, episode["position"]
 
         _record_into(stage, name, config, episodes, write, seed_start=seed_start,
