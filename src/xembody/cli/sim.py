@@ -29,13 +29,36 @@ def _non_negative(text: str) -> float:
     return value
 
 
+SIM_PACKAGES = ("mujoco", "gymnasium")  # the "sim" extra
+
+
+def _register_unavailable(subparsers, missing: str) -> None:
+    """Without the sim extra every other command still works; ``xembody sim ...`` says why
+    it cannot run instead of breaking the whole command line."""
+    sim = subparsers.add_parser("sim", help=f"the simulated world (unavailable: needs {missing})")
+    sim.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+    def unavailable(args) -> int:
+        print(f"error: xembody sim needs the Python package {missing!r}, which is not installed: "
+              "pip install 'xembody[sim]'", file=sys.stderr)
+        return 1
+
+    sim.set_defaults(func=unavailable)
+
+
 def register(subparsers) -> None:
-    from xembody.sim.manipulation.arms import EMBODIMENTS
-    from xembody.sim.manipulation.tasks import TASKS
-    from xembody.sim.mobile_manipulation import EMBODIMENT as ALOHA
-    from xembody.sim.mobile_manipulation import SCENE as EGG_SCENE
-    from xembody.sim.navigation.robots import ROBOTS
-    from xembody.sim.navigation.scenes import SCENES, TRAINING_SCENES
+    try:
+        from xembody.sim.manipulation.arms import EMBODIMENTS
+        from xembody.sim.manipulation.tasks import TASKS
+        from xembody.sim.mobile_manipulation import EMBODIMENT as ALOHA
+        from xembody.sim.mobile_manipulation import SCENE as EGG_SCENE
+        from xembody.sim.navigation.robots import ROBOTS
+        from xembody.sim.navigation.scenes import SCENES, TRAINING_SCENES
+    except ModuleNotFoundError as exc:
+        if exc.name not in SIM_PACKAGES:
+            raise
+        _register_unavailable(subparsers, exc.name)
+        return
 
     sim = subparsers.add_parser(
         "sim", help="the simulated world: record datasets, render a gallery, check specs",
