@@ -55,6 +55,27 @@ def test_predict_shapes_units_and_reproducibility(trained):
     np.testing.assert_allclose(hidden.embedding, other_goal.embedding, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_predict_on_cuda_matches_the_cpu(trained):
+    path, _ = trained
+    cpu, gpu = Policy.from_pretrained(path), Policy.from_pretrained(path, device="cuda")
+    assert next(gpu.model.parameters()).is_cuda
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 255, (3, 2, 64, 64, 3), dtype=np.uint8)
+    goal = rng.integers(0, 255, (3, 64, 64, 3), dtype=np.uint8)
+    want = cpu.predict(obs, goal, dataset="bridge", num_samples=2, seed=1)
+    got = gpu.predict(obs, goal, dataset="bridge", num_samples=2, seed=1)
+    # TF32 convolutions on the GPU: agreement to about 1e-3, not to the bit
+    np.testing.assert_allclose(got.embedding, want.embedding, rtol=1e-2, atol=2e-3)
+    np.testing.assert_allclose(got.distance, want.distance, rtol=1e-2, atol=2e-3)
+    # the noise comes from a CUDA generator (other numbers than the CPU's): same law, own draws
+    assert got.actions.shape == (3, 2, 8, 7) and np.abs(got.actions).max() <= 1.0
+    np.testing.assert_allclose(got.raw_actions, gpu.dataset("bridge").stats.denormalize(got.actions),
+                               rtol=1e-6)
+    again = gpu.predict(obs, goal, dataset="bridge", num_samples=2, seed=1)
+    np.testing.assert_allclose(got.actions, again.actions, atol=1e-5)
+
+
 def test_predict_sees_exactly_what_training_saw(trained):
     from xembody.data.sampling import draw_sample
     from xembody.data.transforms import history_indices

@@ -1,6 +1,7 @@
 """Training: smoke run, checkpoints, resume equivalence, accumulation and DDP equivalence."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import pytest
 import torch
 
 from xembody.config import ConfigError
+from xembody.models.policy_model import PolicyModel
 from xembody.train import checkpoint as ckpt
 from xembody.train.config import TrainConfig
 from xembody.train.loop import lr_factor, train
@@ -82,6 +84,49 @@ def test_gradient_accumulation_matches_one_big_batch(tmp_path):
     assert_close(weights(tmp_path / "a"), weights(tmp_path / "b"), atol=2e-5)
 
 
+CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+
+
+def assert_first_step_matches_cpu_fp32(tmp_path, *overrides):
+    """One optimizer step with ``overrides`` against the same step on the CPU in fp32: the loss
+    within 1% (and not bit-identical, so the other arithmetic really ran), AdamW's first update
+    (lr x sign(gradient)) agreeing in sign on over 95% of the weights, fp32 weights saved."""
+    torch.manual_seed(0)
+    start = PolicyModel(config(tmp_path / "x").model_config()).state_dict()
+    runs = {}
+    for name, extra in (("ref", ("device=cpu", "precision=fp32")), ("run", overrides)):
+        runs[name] = train(config(tmp_path / name, "steps=1", "log_every=1", *extra),
+                           progress=False)["metrics"]
+    ref, run = runs["ref"], runs["run"]
+    assert run["train/loss"] != ref["train/loss"]
+    assert run["train/loss"] == pytest.approx(ref["train/loss"], rel=0.01)
+    assert all(math.isfinite(v) for k, v in run.items() if k.startswith("val/"))
+    updated = {name: weights(tmp_path / name) for name in runs}
+    assert all(v.dtype == torch.float32 for v in updated["run"].values())
+    agree = total = 0
+    for key, before in start.items():
+        if not before.is_floating_point() or key not in updated["ref"]:
+            continue
+        a = (updated["ref"][key] - before).sign()
+        b = (updated["run"][key] - before).sign()
+        moved = a != 0
+        agree += int((a[moved] == b[moved]).sum())
+        total += int(moved.sum())
+    assert total > 10_000 and agree / total > 0.95, agree / total
+
+
+def test_bf16_autocast_keeps_fp32_weights_and_the_fp32_step(tmp_path):
+    """precision=bf16 runs the GPU path's autocast regions, here on the CPU."""
+    assert_first_step_matches_cpu_fp32(tmp_path, "device=cpu", "precision=bf16")
+
+
+@CUDA
+def test_cuda_step_bf16_channels_last_fused_adamw_matches_cpu(tmp_path):
+    """The GPU defaults: bf16 autocast, channels_last, fused AdamW, pinned memory."""
+    assert_first_step_matches_cpu_fp32(tmp_path, "device=cuda", "precision=auto",
+                                       "channels_last=true")
+
+
 def test_config_errors_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match="model.embedd_dim: not a ModelConfig field"):
         config(tmp_path, "model.embedd_dim=4")
@@ -91,18 +136,26 @@ def test_config_errors_name_the_field(tmp_path):
         train(config(tmp_path, "micro_batch_size=3"), progress=False)
 
 
-def test_two_process_gloo_ddp_matches_single_process(tmp_path):
+@pytest.mark.parametrize("device", [
+    "cpu",  # gloo
+    pytest.param("cuda", marks=pytest.mark.skipif(torch.cuda.device_count() < 2,
+                                                  reason="NCCL DDP needs 2 CUDA GPUs")),
+])
+def test_two_process_ddp_matches_single_process(tmp_path, device):
+    # fp32: the comparison is of the gradient all-reduce, not of bf16 rounding
+    on = [f"device={device}", "precision=fp32"]
     single = tmp_path / "single"
-    train(config(single, "steps=4"), progress=False)
+    train(config(single, "steps=4", *on), progress=False)
     env = dict(os.environ, OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port",
            "29531", "-m", "xembody.cli.main", "train", "--config", str(TINY), "--no-progress",
-           "--set", "steps=4", "--out", str(tmp_path / "ddp")]
+           *[arg for kv in ("steps=4", *on) for arg in ("--set", kv)], "--out", str(tmp_path / "ddp")]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     state = ckpt.load_train_state(ckpt.resolve(tmp_path / "ddp/checkpoints"))
     assert state["sampler_position"] == 4 * 4  # per rank: 4 steps x 4 samples
-    assert_close(weights(single), weights(tmp_path / "ddp"), atol=2e-5)
+    # cuDNN picks its convolution algorithms per process: a looser bound on the GPU
+    assert_close(weights(single), weights(tmp_path / "ddp"), atol=2e-5 if device == "cpu" else 2e-4)
 
 
 class ZeroPolicy(torch.nn.Module):
