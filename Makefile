@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup demo demo-quick walkthrough test test-slow lint bench clean
+.PHONY: setup demo demo-quick walkthrough test test-slow lint bench gpu-wheels gpu-check clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -43,6 +43,20 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/inference.py
 	$(BIN)/python benchmarks/serve_latency.py
 	$(BIN)/python benchmarks/sim_speed.py
+
+# A GPU machine with PyTorch but no network: `make gpu-wheels` here puts the packages such an
+# image lacks in .whl/ (for GPU_PYTHON, default 3.12); carry .whl/ there and run
+# `bash benchmarks/gpu_check.sh` (the CUDA tests and the GPU benchmarks, see that file).
+GPU_PYTHON ?= 3.12
+GPU_WHEELS := diffusers==0.43.0 importlib_metadata==10.2.0 google-crc32c==1.9.1 av==18.1.1
+gpu-wheels: $(STAMP)
+	$(BIN)/pip download --quiet --no-deps --only-binary=:all: --python-version $(GPU_PYTHON) \
+		--implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
+		--platform manylinux2014_x86_64 -d .whl $(GPU_WHEELS)
+	$(BIN)/pip wheel --quiet --no-deps -w .whl efficientnet_pytorch==0.7.1  # an sdist on PyPI
+
+gpu-check:
+	bash benchmarks/gpu_check.sh
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info src/*.egg-info

@@ -100,6 +100,7 @@ def run_one(preset: str, variant: str, repeats: int) -> dict:
     peak = (torch.cuda.max_memory_allocated() / 2**20 if device == "cuda"
             else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     return {"preset": preset, "variant": variant, "device": device,
+            "device_name": torch.cuda.get_device_name() if device == "cuda" else "cpu",
             "ms_per_predict_p50": round(1000 * times[len(times) // 2], 2),
             "ms_per_predict_p90": round(1000 * times[int(len(times) * 0.9)], 2),
             "peak_memory_mb": round(peak, 1), "threads": torch.get_num_threads(),

@@ -91,6 +91,7 @@ def run_one(preset: str, variant: str, batch: int, steps: int, compile_model: bo
     peak = (torch.cuda.max_memory_allocated() / 2**20 if device.type == "cuda"
             else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     return {"preset": preset, "variant": variant, "device": str(device), "batch": batch,
+            "device_name": torch.cuda.get_device_name() if device.type == "cuda" else "cpu",
             "ms_per_step": round(ms, 1), "samples_per_s": round(batch / (ms / 1000), 1),
             "peak_memory_mb": round(peak, 1), "threads": torch.get_num_threads(),
             "params": sum(p.numel() for p in model.parameters())}
