@@ -1,4 +1,4 @@
-"""``xembody model ...``: inspect model presets."""
+"""``xembody model ...``: inspect model presets and what a trained model's embedding holds."""
 
 from __future__ import annotations
 
@@ -25,6 +25,29 @@ def register(subparsers) -> None:
     summary.add_argument("--json", action="store_true", help="print machine-readable JSON")
     summary.set_defaults(func=_summary)
 
+    emb = sub.add_parser(
+        "embedding",
+        help="how much of the steps-to-goal a checkpoint's embedding holds (the paper's "
+             "Embedding Analysis, R^2)",
+        description="Cut held-out episodes of a mixture into (history, goal) pairs as in "
+                    "training, encode each to the embedding the heads read, and fit a linear "
+                    "map to the temporal distance: r2_in_sample is the paper's CCA figure, "
+                    "r2_held_out fits on half the episodes and scores the other half. Compare "
+                    "checkpoints on the same --mixture (e.g. manipulation alone against "
+                    "co-trained with navigation).")
+    emb.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
+    emb.add_argument("--mixture", required=True, help="mixture YAML whose episodes to probe")
+    emb.add_argument("--dataset", action="append", metavar="NAME",
+                     help="only this dataset of the mixture (repeatable; default all)")
+    emb.add_argument("--split", choices=["val", "train"], default="val",
+                     help="episodes to probe (default val: never trained on)")
+    emb.add_argument("--episodes", type=int, default=64, help="episodes per dataset (default 64)")
+    emb.add_argument("--per-episode", type=int, default=16, help="pairs per episode (default 16)")
+    emb.add_argument("--seed", type=int, default=0)
+    emb.add_argument("--out", help="also write the rows as JSON to this file")
+    emb.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    emb.set_defaults(func=_embedding)
+
 
 def _summary(args) -> int:
     from xembody.config import apply_overrides, from_dict, to_dict
@@ -36,4 +59,42 @@ def _summary(args) -> int:
         config = from_dict(ModelConfig, apply_overrides(to_dict(config), args.overrides))
     result = summarize(config, args.preset)
     print(json.dumps(result, indent=2) if args.json else format_summary(result))
+    return 0
+
+
+def _embedding(args) -> int:
+    from xembody.atomic import write_json_atomic
+    from xembody.config import ConfigError
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.deploy.policy import Policy
+    from xembody.eval.embedding import embedding_analysis, probe_sampling
+
+    if args.episodes < 2 or args.per_episode < 1:
+        raise ConfigError("--episodes must be >= 2 and --per-episode >= 1, got "
+                          f"{args.episodes} and {args.per_episode}")
+    policy = Policy.from_pretrained(args.checkpoint)
+    mixture = Mixture(MixtureConfig.from_file(args.mixture), probe_sampling(policy))
+    names = [ix.name for ix in mixture.indexes]
+    unknown = sorted(set(args.dataset or []) - set(names))
+    if unknown:
+        raise ConfigError(f"--dataset {unknown[0]}: not in {args.mixture}; it has {names}")
+    rows = embedding_analysis(policy, mixture, split=args.split, episodes=args.episodes,
+                              per_episode=args.per_episode, seed=args.seed,
+                              datasets=args.dataset)
+    result = {"checkpoint": str(policy.checkpoint), "mixture": args.mixture,
+              "split": args.split, "rows": rows}
+    if args.out:
+        write_json_atomic(args.out, result)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(f"{'dataset':<32} {'episodes':>8} {'pairs':>6} {'steps':>9} {'R2 in-sample':>13} "
+          f"{'R2 held-out':>12}")
+    for r in rows:
+        steps = f"{r['distance_min']:.0f}-{r['distance_max']:.0f}" if r["samples"] else "-"
+        print(f"{r['dataset']:<32} {r['episodes']:>8} {r['samples']:>6} {steps:>9} "
+              f"{r['r2_in_sample']:>13.3f} {r['r2_held_out']:>12.3f}")
+    if any(0 < r["samples"] < 4 * r["embedding_dim"] for r in rows):
+        print("in-sample R2 from fewer than 4 x D pairs (D: the embedding's size) is mostly "
+              "memorization: read the held-out figure, or raise --episodes / --per-episode")
     return 0
