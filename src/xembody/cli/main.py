@@ -13,6 +13,7 @@ import logging
 import sys
 
 from xembody import __version__
+from xembody.cli.extras import EXTRAS, missing_package_message
 from xembody.config import ConfigError
 from xembody.data.episode import DataError
 
@@ -56,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (DataError, ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except ModuleNotFoundError as exc:
+        if exc.name not in EXTRAS:
+            raise
+        print(f"error: {missing_package_message(exc.name)}", file=sys.stderr)
         return 1
 
 

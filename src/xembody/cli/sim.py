@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from xembody.cli.extras import EXTRAS, missing_package_message
+
 
 def _size(text: str) -> int:
     value = int(text)
@@ -29,9 +31,6 @@ def _non_negative(text: str) -> float:
     return value
 
 
-SIM_PACKAGES = ("mujoco", "gymnasium")  # the "sim" extra
-
-
 def _register_unavailable(subparsers, missing: str) -> None:
     """Without the sim extra every other command still works; ``xembody sim ...`` says why
     it cannot run instead of breaking the whole command line."""
@@ -39,8 +38,7 @@ def _register_unavailable(subparsers, missing: str) -> None:
     sim.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
 
     def unavailable(args) -> int:
-        print(f"error: xembody sim needs the Python package {missing!r}, which is not installed: "
-              "pip install 'xembody[sim]'", file=sys.stderr)
+        print(f"error: {missing_package_message(missing, 'xembody sim')}", file=sys.stderr)
         return 1
 
     sim.set_defaults(func=unavailable)
@@ -55,7 +53,7 @@ def register(subparsers) -> None:
         from xembody.sim.navigation.robots import ROBOTS
         from xembody.sim.navigation.scenes import SCENES, TRAINING_SCENES
     except ModuleNotFoundError as exc:
-        if exc.name not in SIM_PACKAGES:
+        if EXTRAS.get(exc.name) != "sim":
             raise
         _register_unavailable(subparsers, exc.name)
         return
