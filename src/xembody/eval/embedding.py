@@ -27,11 +27,16 @@ from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 RIDGE = 1e-3  # x the mean feature variance: keeps the fit stable when pairs are few
 
 
+def r2_score(truth: np.ndarray, pred: np.ndarray) -> float:
+    """1 - residual / total sum of squares about ``truth``'s mean (nan for a constant truth)."""
+    total = float(((truth - truth.mean()) ** 2).sum())
+    return 1.0 - float(((truth - pred) ** 2).sum()) / total if total > 0 else float("nan")
+
+
 def linear_r2(features: np.ndarray, target: np.ndarray, fit: np.ndarray,
               score: np.ndarray, ridge: float = RIDGE) -> tuple[np.ndarray, float]:
     """Ridge least squares of ``target`` on ``features`` (with intercept) fitted on the rows
-    ``fit`` (bool [N]); returns the predictions for the rows ``score`` and the R^2 there
-    (1 - residual / total sum of squares about the scored rows' mean)."""
+    ``fit`` (bool [N]); returns the predictions for the rows ``score`` and the R^2 there."""
     x, y = features.astype(np.float64), target.astype(np.float64)
     mean_x, mean_y = x[fit].mean(0), y[fit].mean()
     xc = x[fit] - mean_x
@@ -39,9 +44,7 @@ def linear_r2(features: np.ndarray, target: np.ndarray, fit: np.ndarray,
     lam = ridge * np.trace(gram) / max(1, gram.shape[0])
     w = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), xc.T @ (y[fit] - mean_y))
     pred = (x[score] - mean_x) @ w + mean_y
-    truth = y[score]
-    total = float(((truth - truth.mean()) ** 2).sum())
-    return pred, (1.0 - float(((truth - pred) ** 2).sum()) / total) if total > 0 else float("nan")
+    return pred, r2_score(y[score], pred)
 
 
 def distance_r2(features: np.ndarray, distance: np.ndarray, episode: np.ndarray) -> dict[str, float]:
@@ -54,9 +57,7 @@ def distance_r2(features: np.ndarray, distance: np.ndarray, episode: np.ndarray)
         if fit.all() or not fit.any():
             return {"r2_in_sample": in_sample, "r2_held_out": float("nan")}
         pred[~fit], _ = linear_r2(features, distance, fit, ~fit)
-    total = float(((distance - distance.mean()) ** 2).sum())
-    held_out = 1.0 - float(((distance - pred) ** 2).sum()) / total if total > 0 else float("nan")
-    return {"r2_in_sample": in_sample, "r2_held_out": held_out}
+    return {"r2_in_sample": in_sample, "r2_held_out": r2_score(distance.astype(np.float64), pred)}
 
 
 def probe_sampling(policy) -> SamplingConfig:
