@@ -11,19 +11,8 @@ import torch
 from xembody.data.mixture import Mixture, MixtureConfig
 from xembody.deploy.policy import Policy
 from xembody.train import checkpoint as ckpt
-from xembody.train.config import TrainConfig
-from xembody.train.loop import train
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    config = TrainConfig.from_file(ROOT / "configs/train/fixtures_tiny.yaml",
-                                   [f"out_dir={out}", "steps=3", "val_every=0", "ckpt_every=0"])
-    train(config, progress=False)
-    return out / "checkpoints" / "last", config
 
 
 def test_predict_shapes_units_and_reproducibility(trained):

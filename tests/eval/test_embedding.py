@@ -10,8 +10,6 @@ import pytest
 from xembody.cli.main import main
 from xembody.eval.embedding import distance_r2, linear_r2
 from xembody.models.config import get_preset
-from xembody.train.config import TrainConfig
-from xembody.train.loop import train
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -42,17 +40,8 @@ def test_held_out_r2_sees_through_memorization():
     assert r2["r2_held_out"] < 0.0
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    config = TrainConfig.from_file(ROOT / "configs/train/fixtures_tiny.yaml",
-                                   [f"out_dir={out}", "steps=2", "val_every=0", "ckpt_every=0"])
-    train(config, progress=False)
-    return out
-
-
-def test_cli_probes_each_dataset_reproducibly(tiny_run, tmp_path, capsys):
-    args = ["model", "embedding", "--checkpoint", str(tiny_run), "--mixture",
+def test_cli_probes_each_dataset_reproducibly(trained, tmp_path, capsys):
+    args = ["model", "embedding", "--checkpoint", str(trained[0]), "--mixture",
             str(ROOT / "configs/mixtures/fixtures.yaml"), "--split", "train", "--dataset",
             "bridge", "--dataset", "go_stanford", "--episodes", "3", "--per-episode", "4"]
     assert main([*args, "--out", str(tmp_path / "a.json")]) == 0
@@ -71,8 +60,8 @@ def test_cli_probes_each_dataset_reproducibly(tiny_run, tmp_path, capsys):
         assert 0 <= r["distance_min"] <= r["distance_max"] <= 8  # fixtures_tiny: goals 4-8
 
 
-def test_cli_names_an_unknown_dataset(tiny_run, capsys):
-    code = main(["model", "embedding", "--checkpoint", str(tiny_run), "--mixture",
+def test_cli_names_an_unknown_dataset(trained, capsys):
+    code = main(["model", "embedding", "--checkpoint", str(trained[0]), "--mixture",
                  str(ROOT / "configs/mixtures/fixtures.yaml"), "--dataset", "nope"])
     assert code == 1
     err = capsys.readouterr().err
