@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from xembody.deploy.policy import PolicyOutput
 from xembody.deploy.robot import ArmLimits, CameraInfo, RobotInfo
+from xembody.policy_output import PolicyOutput
 from xembody.testing import write_untrained_checkpoint
 
 

@@ -3,6 +3,7 @@ import pytest
 
 from tests.deploy.conftest import node_image, numbered_chunks
 from xembody.config import ConfigError
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.deploy.controller import WaypointController
 from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
 from xembody.deploy.mobile_manipulation import (
@@ -10,7 +11,7 @@ from xembody.deploy.mobile_manipulation import (
     MobileManipulator,
     run_mobile_manipulation,
 )
-from xembody.deploy.navigator import NavigatorConfig, TopologicalMap, TopologicalNavigator
+from xembody.deploy.navigator import NavigatorConfig, TopologicalNavigator
 from xembody.deploy.robot import (
     ArmCommand,
     ArmLimits,

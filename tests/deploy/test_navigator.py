@@ -7,13 +7,9 @@ from tests.deploy.conftest import node_image
 from xembody.config import ConfigError
 from xembody.data.alignment import unified_to_navigation
 from xembody.data.episode import DataError
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.deploy.controller import WaypointController, waypoint_dt
-from xembody.deploy.navigator import (
-    NavigatorConfig,
-    TopologicalMap,
-    TopologicalNavigator,
-    run_navigation,
-)
+from xembody.deploy.navigator import NavigatorConfig, TopologicalNavigator, run_navigation
 from xembody.deploy.robot import BaseLimits, CameraInfo, RobotInfo, VelocityCommand
 
 

@@ -32,18 +32,8 @@ from xembody.data.transforms import preprocess_frames
 from xembody.models.config import ModelConfig
 from xembody.models.encoders import prepare_for_inference
 from xembody.models.policy_model import PolicyModel
+from xembody.policy_output import PolicyOutput
 from xembody.train import checkpoint as ckpt
-
-
-@dataclass
-class PolicyOutput:
-    """What :meth:`Policy.predict` returns (numpy arrays on the CPU); shapes in the module docstring."""
-
-    actions: np.ndarray
-    raw_actions: np.ndarray
-    distance: np.ndarray
-    embedding: np.ndarray
-    waypoints: np.ndarray | None = None
 
 
 @dataclass

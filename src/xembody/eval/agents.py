@@ -8,9 +8,14 @@ Agents are built inside each worker process from an :class:`AgentSpec` (picklabl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Literal
 
 import numpy as np
+
+from xembody.data.alignment import unified_to_navigation
+from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
+from xembody.policy_output import PolicyOutput
 
 
 @dataclass(frozen=True)
@@ -84,8 +89,6 @@ class PolicyManipulationAgent:
     """A checkpoint driving an arm from one camera towards the env's goal image."""
 
     def __init__(self, policy, dataset: str, camera: str, n_execute: int):
-        from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
-
         self.camera = camera
         self.runner = ManipulationRunner(policy, ManipulationConfig(dataset=dataset, n_execute=n_execute))
 
@@ -131,16 +134,11 @@ class RandomNavigationPolicy:
     """
 
     def __init__(self, seed: int, num_frames: int = 1, chunk: int = 8, spacing: float = 0.25):
-        from types import SimpleNamespace
-
         self.rng = np.random.default_rng(seed)
         self.config = SimpleNamespace(num_frames=num_frames, chunk=chunk, image_size=64)
         self.spacing = spacing
 
     def predict(self, obs_history, goal=None, *, dataset, num_samples=1, goal_mask=None, seed=None):
-        from xembody.data.alignment import unified_to_navigation
-        from xembody.deploy.policy import PolicyOutput
-
         b = len(np.asarray(obs_history))
         raw = np.zeros((b, num_samples, self.config.chunk, 7), np.float32)
         raw[..., 1:3] = self.rng.uniform(-1, 1, (b, num_samples, self.config.chunk, 2))
@@ -179,14 +177,10 @@ class RandomArmPolicy:
     """Chance level for the arm of the mobile manipulator: random small unified actions."""
 
     def __init__(self, seed: int, chunk: int = 8):
-        from types import SimpleNamespace
-
         self.rng = np.random.default_rng(seed)
         self.config = SimpleNamespace(num_frames=1, chunk=chunk, image_size=64)
 
     def predict(self, obs_history, goal=None, *, dataset, num_samples=1, goal_mask=None, seed=None):
-        from xembody.deploy.policy import PolicyOutput
-
         b = len(np.asarray(obs_history))
         raw = self.rng.uniform(-0.02, 0.02, (b, num_samples, self.config.chunk, 7)).astype(np.float32)
         raw[..., 6] = self.rng.choice([-1.0, 1.0], raw.shape[:-1])

@@ -10,7 +10,7 @@ from PIL import Image
 
 from xembody.cli.main import main
 from xembody.data.formats.gnm import GnmReader
-from xembody.deploy.navigator import TopologicalMap
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.sim.gallery import write_gallery
 
 
