@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from xembody.sim.expert_eval import expert_success, wilson_interval
+from xembody.sim.expert_eval import expert_success
 from xembody.sim.manipulation.arms import EMBODIMENTS
 from xembody.sim.manipulation.expert import (
     Obstacle,
@@ -17,6 +17,7 @@ from xembody.sim.manipulation.expert import (
 )
 from xembody.sim.manipulation.objects import get_object
 from xembody.sim.manipulation.tasks import TASKS
+from xembody.stats import wilson_interval
 
 
 def test_grasp_yaws_follow_the_object_symmetry():

@@ -389,7 +389,7 @@ def cmd_expert(args) -> int:
 
 
 def _mobile_expert(args) -> int:
-    from xembody.sim.navigation.expert import expert_success
+    from xembody.sim.expert_eval import mobile_expert_success
     from xembody.sim.navigation.robots import ROBOTS
     from xembody.sim.navigation.scenes import EVALUATION_SCENES
 
@@ -400,7 +400,8 @@ def _mobile_expert(args) -> int:
     else:
         default = ["egg_kitchen"]
     try:
-        rows = [expert_success(args.embodiment, scene, args.episodes, seed_start=args.seed_start)
+        rows = [mobile_expert_success(args.embodiment, scene, args.episodes,
+                                      seed_start=args.seed_start)
                 for scene in (args.task or default)]
     except (ValueError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)

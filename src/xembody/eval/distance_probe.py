@@ -28,11 +28,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from xembody.config import ConfigError
-from xembody.deploy.navigator import TopologicalMap
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.eval.agents import default_dataset
-from xembody.sim.navigation.record import map_env, record_map
+from xembody.eval.mobile import map_env
+from xembody.sim.navigation.record import record_map
 from xembody.sim.navigation.scenes import SCENES, parse_scene_name
 
 DEFAULT_OFFSETS = (0, 5, 10, 20)
@@ -171,8 +173,6 @@ def probe_distance(policy, config: DistanceProbeConfig, *, progress: bool = True
     maps_dir = Path(scratch.name)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=config.layouts * config.runs, desc="probe runs", unit="run")
     try:
         for k in range(config.layouts):

@@ -1,4 +1,6 @@
-"""Navigation and mobile-manipulation episodes, run through the deploy runtime.
+"""Navigation and mobile-manipulation episodes, run through the deploy runtime, and the
+recorded maps they follow (:func:`map_for`, :func:`map_env`). Importing this module imports
+MuJoCo.
 
 As in the paper's "Navigation Details": a topological map is recorded once per robot and
 evaluation scene by driving the expert along the route at 4 Hz; every episode starts near the
@@ -9,7 +11,7 @@ with the :class:`~xembody.deploy.navigator.TopologicalNavigator`, the
 is the simulator's verdict (the final node's place reached within the robot's goal radius),
 not the navigator's.
 
-The expert reference navigates with :class:`~xembody.sim.navigation.oracle.OraclePolicy`
+The expert reference navigates with :class:`~xembody.eval.oracles.OraclePolicy`
 (distances and waypoints from the true pose); the random one with random distances and
 waypoints.
 """
@@ -19,8 +21,26 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw
 
-from xembody.eval.agents import AgentSpec, RandomNavigationPolicy, default_dataset, load_policy
+from xembody.data.episode import DataError
+from xembody.data.formats.topomap import TopologicalMap
+from xembody.deploy.controller import WaypointController, waypoint_dt
+from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
+from xembody.deploy.mobile_manipulation import MobileManipulator, run_mobile_manipulation
+from xembody.deploy.navigator import NavigatorConfig, TopologicalNavigator, run_navigation
+from xembody.eval.agents import (
+    AgentSpec,
+    RandomArmPolicy,
+    RandomNavigationPolicy,
+    default_dataset,
+    load_policy,
+)
+from xembody.eval.oracles import ArmOraclePolicy, OraclePolicy
+from xembody.eval.sim_robots import SimMobileManipulator, SimNavRobot, base_limits
+from xembody.sim.envs import mobile_env_class
+from xembody.sim.navigation.record import read_map_sidecar, record_map
+from xembody.sim.navigation.scenes import EVALUATION_SCENES, WORLD_VERSION
 
 MAP_LAYOUT_SEED = 0  # one fixed layout per evaluation scene, like the paper's two real places
 EGG_SCENE = "egg_kitchen"
@@ -73,8 +93,6 @@ CORNER_MARKER_ROBOTS = ("tello",)
 def evaluation_scene(embodiment: str, scene: str) -> str:
     """The scene name ``embodiment`` is evaluated in: ``scene+corner_markers`` for the Tello
     in an evaluation scene, as in the paper, ``scene`` otherwise."""
-    from xembody.sim.navigation.scenes import EVALUATION_SCENES
-
     if embodiment in CORNER_MARKER_ROBOTS and scene in EVALUATION_SCENES:
         return f"{scene}+corner_markers"
     return scene
@@ -83,10 +101,6 @@ def evaluation_scene(embodiment: str, scene: str) -> str:
 def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Path:
     """The evaluation map of (robot, scene), recorded on first use and reused afterwards (in
     :func:`evaluation_scene`: the Tello's with corner markers)."""
-    from xembody.data.episode import DataError
-    from xembody.sim.navigation.record import read_map_sidecar, record_map
-    from xembody.sim.navigation.scenes import WORLD_VERSION
-
     scene = evaluation_scene(embodiment, scene)
     folder = maps_dir / f"{embodiment}_{scene.replace('+', '_')}_{image_size}px"
     try:  # a map of an older world, or recorded under the scene's own look: record anew
@@ -104,11 +118,30 @@ def map_for(embodiment: str, scene: str, image_size: int, maps_dir: Path) -> Pat
     return folder
 
 
+def map_env(map_dir: str | Path, *, embodiment: str | None = None,
+            image_size: tuple[int, int] | None = None,
+            start_noise: tuple[float, float] = (0.15, 0.1), max_steps: int | None = None,
+            render: bool = True):
+    """The evaluation env of a recorded map: its scene layout, start at node 0 (perturbed by
+    ``start_noise`` per episode seed), goal at the last node's place, and a step limit of twice
+    the map's length plus 20 steps unless ``max_steps``. ``embodiment`` may differ from the
+    robot that recorded the map."""
+    meta = read_map_sidecar(map_dir)
+    topomap = TopologicalMap.load(map_dir)
+    if topomap.poses is None:
+        raise DataError(f"{map_dir}: the map has no poses to score a run against")
+    size = image_size or tuple(meta.get("image_size", (96, 96)))
+    limit = max_steps or 2 * len(topomap) + 20
+    embodiment = embodiment or meta["embodiment"]
+    return mobile_env_class(embodiment)(embodiment, meta["scene"], image_size=size,
+                                        layout_seed=meta["layout_seed"], start=topomap.poses[0],
+                                        goal=topomap.poses[-1][:2], start_noise=start_noise,
+                                        max_steps=limit, render=render)
+
+
 def _navigation_policy(spec: AgentSpec, robot, topomap, embodiment: str, seed: int):
     """(policy, dataset name) for the navigator."""
     if spec.kind == "expert":
-        from xembody.sim.navigation.oracle import OraclePolicy
-
         return OraclePolicy(robot.pose, topomap), "oracle"
     if spec.kind == "random":
         return RandomNavigationPolicy(seed), "random"
@@ -117,10 +150,6 @@ def _navigation_policy(spec: AgentSpec, robot, topomap, embodiment: str, seed: i
 
 
 def _parts(robot, spec, topomap, embodiment, seed):
-    from xembody.deploy.controller import WaypointController, waypoint_dt
-    from xembody.deploy.navigator import NavigatorConfig, TopologicalNavigator
-    from xembody.sim.robots import base_limits
-
     policy, dataset = _navigation_policy(spec, robot, topomap, embodiment, seed)
     config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s,
                              lost_distance=spec.lost_distance, search_ahead=spec.search_ahead,
@@ -135,10 +164,6 @@ def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, 
                        maps_dir: Path, record: bool) -> dict:
     """One navigation run by the map; returns success, collisions, steps, route progress (see
     :func:`route_progress`), the navigator trace and frames."""
-    from xembody.deploy.navigator import TopologicalMap, run_navigation
-    from xembody.sim.navigation.record import map_env
-    from xembody.sim.robots import SimNavRobot
-
     folder = map_for(embodiment, scene, image_size, maps_dir)
     topomap = TopologicalMap.load(folder)
     robot = SimNavRobot(map_env(folder), seed=seed)
@@ -174,8 +199,6 @@ def navigation_video_frames(frames: list[np.ndarray], steps, topomap) -> list[np
     ``steps`` (one each; a last frame after the final step is kept with the last decision).
     Returns uint8 [3 H', 3 W' + ..., 3] frames, one per input frame.
     """
-    from PIL import Image, ImageDraw
-
     if not steps:
         return []
     out = []
@@ -227,12 +250,6 @@ def egg_episode(spec: AgentSpec, seed: int, image_size: int, maps_dir: Path,
 
     Returns the phase outcomes (``navigate``, ``pick``, ``place``) besides the totals.
     """
-    from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
-    from xembody.deploy.mobile_manipulation import MobileManipulator, run_mobile_manipulation
-    from xembody.deploy.navigator import TopologicalMap
-    from xembody.sim.navigation.record import map_env
-    from xembody.sim.robots import SimMobileManipulator
-
     folder = map_for("mobile_aloha", EGG_SCENE, image_size, maps_dir)
     topomap = TopologicalMap.load(folder)
     robot = SimMobileManipulator(map_env(folder, start_noise=(0.05, 0.05)), seed=seed)
@@ -244,12 +261,8 @@ def egg_episode(spec: AgentSpec, seed: int, image_size: int, maps_dir: Path,
         arm_dataset = default_dataset(arm_policy, "widowx")  # the paper: zero-shot from tabletop data
         n_execute = spec.n_execute
     elif spec.kind == "expert":
-        from xembody.sim.mobile_manipulation.oracle import ArmOraclePolicy
-
         arm_policy, arm_dataset, n_execute = ArmOraclePolicy(env), "oracle", 1
     else:
-        from xembody.eval.agents import RandomArmPolicy
-
         arm_policy, arm_dataset, n_execute = RandomArmPolicy(seed), "random", 1
     runner = ManipulationRunner(arm_policy, ManipulationConfig(dataset=arm_dataset,
                                                                n_execute=n_execute, seed=seed))

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from xembody.atomic import atomic_path, write_json_atomic
+from xembody.stats import wilson_interval
 
 
 def markdown_table(results: list[dict]) -> str:
@@ -51,7 +54,6 @@ def grouped_bars(groups: list[str], series: list[tuple[str, list[float], list[tu
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     width = 0.8 / max(1, len(series))
     fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(groups) + 1.5), 3.4))
@@ -89,8 +91,6 @@ def robot_bar_plot(results: list[dict], out: Path, title: str) -> Path:
     """The paper's navigation figure ("Does manipulation help navigation?"): one group of bars
     per robot, one bar per agent, the success rate pooled over the robot's scenes with the 95%
     Wilson interval of the pooled episodes."""
-    from xembody.sim.expert_eval import wilson_interval
-
     robots = list(dict.fromkeys(t["embodiment"] for r in results for t in r["tasks"].values()))
     series = []
     for r in results:

@@ -12,11 +12,13 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from xembody.atomic import write_bytes_atomic
+from xembody.data.formats.video import write_video
 from xembody.eval.agents import AgentSpec, build_agent
-from xembody.eval.suites import EvalTask, make_env
-from xembody.sim.expert_eval import wilson_interval
+from xembody.eval.suites import EGG_PHASES, EvalTask, make_env
+from xembody.stats import wilson_interval
 
 EVAL_SEED_START = 100_000
 
@@ -88,8 +90,6 @@ def _episode_job(job: tuple) -> dict:
         lines = "".join(json.dumps(row) + "\n" for row in trace)
         result["trace"] = str(write_bytes_atomic(path, lines.encode()))
     if record and frames:
-        from xembody.data.formats.video import write_video
-
         path = Path(video_dir) / f"{task.embodiment}_{task.task}_seed{seed}.mp4"
         path.parent.mkdir(parents=True, exist_ok=True)
         write_video(path, frames, fps=fps)
@@ -130,8 +130,6 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
                          trace_dir))
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(jobs), desc=f"eval {agent.kind}", unit="episode", dynamic_ncols=True)
     results = []
     if workers <= 1:
@@ -164,8 +162,6 @@ def _record_maps(tasks: tuple[EvalTask, ...], image_size: int, maps_dir: Path) -
 
 def _phase_rows(tasks: tuple[EvalTask, ...], episodes: list[dict]):
     """Egg episodes score one row per phase (``mobile_aloha/egg_pick``...), like the paper."""
-    from xembody.eval.suites import EGG_PHASES
-
     rows, cells = [], []
     for task in tasks:
         if task.suite != "mobile_manipulation":

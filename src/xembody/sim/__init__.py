@@ -10,12 +10,17 @@
   evaluation scenes, occupancy grids, planners, pure-pursuit experts, GNM / BDD100K recording
   and topological maps.
 - :mod:`xembody.sim.mobile_manipulation`: ``mobile_aloha`` and the Egg Nav/Pick/Place task.
-- :mod:`xembody.sim.robots`: every embodiment behind the deploy runtime's ``Robot`` interface.
+- :mod:`xembody.sim.envs`: which environment simulates each embodiment.
 - :mod:`xembody.sim.record`: expert episodes -> RLDS datasets (``xembody sim record``).
 - :mod:`xembody.sim.frame_check`: checks a registry spec's axis mapping in the images.
 - :mod:`xembody.sim.gallery`: pictures and videos of everything (``xembody sim gallery``).
+- :mod:`xembody.sim.expert_eval`: how often the scripted experts succeed (``xembody sim expert``).
 
-See ``docs/sim.md``. Importing this package does not import MuJoCo.
+The simulator imports nothing of the deploy runtime, the evaluation, training or the command
+line (a test walks the imports): the robots behind the runtime's ``Robot`` interface and the
+privileged reference policies are the evaluation's (:mod:`xembody.eval.sim_robots`,
+:mod:`xembody.eval.oracles`). See ``docs/sim.md``. Importing this package does not import
+MuJoCo.
 """
 
 from __future__ import annotations
@@ -29,6 +34,6 @@ def make_env(embodiment: str = "widowx", task: str = "cluttered_grasp", **kwargs
     - ``mobile_aloha`` and ``egg_kitchen``:
       :class:`~xembody.sim.mobile_manipulation.env.MobileManipulationEnv`.
     """
-    from xembody.sim.robots import make_robot
+    from xembody.sim.envs import make_env as make  # imports MuJoCo
 
-    return make_robot(embodiment, task, **kwargs).env
+    return make(embodiment, task, **kwargs)

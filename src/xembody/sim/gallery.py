@@ -33,9 +33,17 @@ import os
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw
+from tqdm import tqdm
 
+from xembody.sim.envs import make_env
 from xembody.sim.manipulation.arms import EMBODIMENTS
+from xembody.sim.manipulation.env import ManipulationEnv
 from xembody.sim.manipulation.tasks import TASKS
+from xembody.sim.mobile_manipulation import EMBODIMENT, SCENE
+from xembody.sim.navigation.robots import ROBOTS
+from xembody.sim.navigation.scenes import EVALUATION_SCENES
+from xembody.sim.navigation.scenes.aliasing import aliasing, route_images
 
 
 def _replace_into(path: Path, write) -> None:
@@ -50,8 +58,6 @@ def _replace_into(path: Path, write) -> None:
 
 
 def save_png(path: Path, image: np.ndarray) -> None:
-    from PIL import Image
-
     _replace_into(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
 
 
@@ -60,8 +66,6 @@ def save_video(path: Path, frames: list[np.ndarray], fps: float) -> Path:
     try:
         import av
     except ImportError:
-        from PIL import Image
-
         gif = path.with_suffix(".gif")
         images = [Image.fromarray(f) for f in frames]
         _replace_into(gif, lambda tmp: images[0].save(
@@ -86,8 +90,6 @@ def save_video(path: Path, frames: list[np.ndarray], fps: float) -> Path:
 
 
 def _label(image: np.ndarray, text: str) -> np.ndarray:
-    from PIL import Image, ImageDraw
-
     canvas = Image.fromarray(image)
     draw = ImageDraw.Draw(canvas)
     draw.rectangle((0, 0, canvas.width, 11), fill=(0, 0, 0))
@@ -104,10 +106,6 @@ def write_gallery(out_dir: str | Path, *, image_size: int = 128, seed: int = 0,
     naming only arms (or only tasks) leaves the other family out. With neither, everything.
     """
     scenes_requested = list(tasks or [])
-    from tqdm import tqdm
-
-    from xembody.sim.manipulation.env import ManipulationEnv
-
     out = Path(out_dir)
     everything = embodiments is None and tasks is None
     requested = list(embodiments or [])
@@ -179,10 +177,6 @@ def navigation_pairs(robots: list[str] | None = None,
     """The (robot, scene) pairs the gallery shows: each mobile robot in its training scenes
     and in both evaluation scenes (the car on its roads), ``mobile_aloha`` in ``egg_kitchen``;
     restricted to ``robots`` and ``scenes`` when given."""
-    from xembody.sim.mobile_manipulation import EMBODIMENT, SCENE
-    from xembody.sim.navigation.robots import ROBOTS
-    from xembody.sim.navigation.scenes import EVALUATION_SCENES
-
     pairs = []
     for name, robot in ROBOTS.items():
         own = list(robot.training_scenes)
@@ -215,17 +209,13 @@ def write_navigation_gallery(out_dir: str | Path, *, image_size: int = 128, seed
                              robots: list[str] | None = None, scenes: list[str] | None = None,
                              steps_in: int = 8, progress: bool = True) -> list[dict]:
     """The mobile robots' part of the gallery (module docstring); returns its manifest."""
-    from tqdm import tqdm
-
-    from xembody.sim.robots import make_robot
-
     out = Path(out_dir) / "nav"
     size = (image_size, image_size)
     entries, rows, videos_done = [], {}, set()
     pairs = navigation_pairs(robots, scenes)
     columns = list(dict.fromkeys(s for _, s in pairs))
     for robot_name, scene in tqdm(pairs, desc="gallery (navigation)", disable=not progress):
-        env = make_robot(robot_name, scene, image_size=size, terminate_on_success=False).env
+        env = make_env(robot_name, scene, image_size=size, terminate_on_success=False)
         obs, info = env.reset(seed=seed)
         expert = env.make_expert()
         first = [obs]
@@ -278,8 +268,6 @@ ALIAS_NEAR, ALIAS_FAR = 5, 20
 def _aliasing(robot: str, scene: str, layout: int) -> dict:
     """The aliasing measure of the route of ``scene``'s layout ``layout`` at 64 px, as
     ``benchmarks/aliasing.py`` takes it (:mod:`xembody.sim.navigation.scenes.aliasing`)."""
-    from xembody.sim.navigation.scenes.aliasing import aliasing, route_images
-
     result = aliasing(route_images(robot, scene, layout, size=64), near=ALIAS_NEAR, far=ALIAS_FAR)
     return {"nodes": int(result.nodes), "aliased": int(result.aliased),
             "share": float(result.share), "near": ALIAS_NEAR, "far": ALIAS_FAR, "image_size": 64}

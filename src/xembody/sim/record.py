@@ -37,6 +37,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from xembody.data.formats.rlds_writer import JPEG_QUALITY, write_rlds_dataset
+from xembody.sim.manipulation.arms import get_embodiment
+from xembody.sim.manipulation.env import ManipulationEnv
+from xembody.sim.manipulation.tasks import make_task
 
 VERSION = "1.0.0"
 CAMERA_KEYS = {"third_person": "image", "wrist": "wrist_image"}
@@ -56,8 +63,6 @@ class RecordConfig:
     randomize: bool = True
 
     def make_env(self):
-        from xembody.sim.manipulation.env import ManipulationEnv
-
         return ManipulationEnv(self.embodiment, self.task, image_size=self.image_size,
                                randomize=self.randomize, goal_images=False,
                                terminate_on_success=False)
@@ -68,8 +73,6 @@ class RecordConfig:
 
 def features(config: RecordConfig) -> dict:
     """The RLDS feature description of a recording (``write_rlds_dataset`` format)."""
-    from xembody.sim.manipulation.arms import get_embodiment
-
     arm = get_embodiment(config.embodiment)
     conv = arm.convention
     height, width = config.image_size
@@ -115,10 +118,6 @@ def features(config: RecordConfig) -> dict:
 
 
 def _jpeg(image: np.ndarray) -> bytes:
-    from PIL import Image
-
-    from xembody.data.formats.rlds_writer import JPEG_QUALITY
-
     buffer = io.BytesIO()
     Image.fromarray(image).save(buffer, format="JPEG", quality=JPEG_QUALITY)
     return buffer.getvalue()
@@ -211,8 +210,6 @@ def record_episodes(config, episodes: int, *, seed_start: int = 0,
     """Yield ``episodes`` recorded episodes of ``config`` (a :class:`RecordConfig` or any
     config of the same shape, see ``_WORKER_ENVS``), in seed order, using ``workers``
     processes."""
-    from tqdm import tqdm
-
     if episodes < 1:
         raise ValueError(f"episodes: expected >= 1, got {episodes}")
     if workers < 1:
@@ -245,10 +242,6 @@ def record_dataset(embodiment: str, task: str, episodes: int, out_dir: str | Pat
 
     Returns the dataset folder. See the module docstring for the layout and guarantees.
     """
-    from xembody.data.formats.rlds_writer import write_rlds_dataset
-    from xembody.sim.manipulation.arms import get_embodiment
-    from xembody.sim.manipulation.tasks import make_task
-
     arm = get_embodiment(embodiment)
     task_obj = make_task(task)
     config = RecordConfig(embodiment, task, tuple(image_size), randomize)

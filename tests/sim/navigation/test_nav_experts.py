@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from xembody.sim.expert_eval import mobile_expert_success as expert_success
 from xembody.sim.gallery import navigation_pairs
 from xembody.sim.navigation.env import NavigationEnv
-from xembody.sim.navigation.expert import expert_success
 from xembody.sim.navigation.robots import get_robot
 
 QUICK = [("locobot", "indoor"), ("jackal", "sidewalk"), ("go1", "offroad"), ("jackal", "trail"),

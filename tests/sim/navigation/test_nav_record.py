@@ -14,12 +14,12 @@ from xembody.data.alignment import AlignedActions, waypoint_deltas
 from xembody.data.episode import DataError
 from xembody.data.formats.bdd100k import Bdd100kReader
 from xembody.data.formats.gnm import GnmReader
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.data.registry import get_spec
-from xembody.deploy.navigator import TopologicalMap
+from xembody.eval.mobile import map_env
 from xembody.sim.navigation.record import (
     NavRecordConfig,
     check_pair,
-    map_env,
     read_map_sidecar,
     record_bdd100k_dataset,
     record_gnm_dataset,

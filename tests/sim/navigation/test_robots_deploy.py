@@ -7,21 +7,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from xembody.data.formats.topomap import TopologicalMap
 from xembody.deploy.controller import WaypointController, waypoint_dt
 from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner, run_manipulation
 from xembody.deploy.mobile_manipulation import MobileManipulator, run_mobile_manipulation
-from xembody.deploy.navigator import (
-    NavigatorConfig,
-    TopologicalMap,
-    TopologicalNavigator,
-    run_navigation,
-)
-from xembody.deploy.policy import PolicyOutput
+from xembody.deploy.navigator import NavigatorConfig, TopologicalNavigator, run_navigation
 from xembody.deploy.robot import ArmCommand, Robot, VelocityCommand, observe
-from xembody.sim.mobile_manipulation.oracle import ArmOraclePolicy
-from xembody.sim.navigation.oracle import OraclePolicy
-from xembody.sim.navigation.record import map_env, record_map
-from xembody.sim.robots import SimMobileManipulator, SimNavRobot, base_limits, make_robot
+from xembody.eval.mobile import map_env
+from xembody.eval.oracles import ArmOraclePolicy, OraclePolicy
+from xembody.eval.sim_robots import SimMobileManipulator, SimNavRobot, base_limits, make_robot
+from xembody.policy_output import PolicyOutput
+from xembody.sim.navigation.record import record_map
 
 
 def _navigate(robot, topomap, max_steps):

@@ -7,8 +7,7 @@
 - :mod:`.lens`: the drone's lens distortion.
 - :mod:`.env`: ``NavigationEnv``.
 - :mod:`.expert`: the pure-pursuit expert.
-- :mod:`.record`: GNM and BDD100K recordings, topological maps.
-- :mod:`.oracle`: a privileged policy for checking the deploy runtime.
+- :mod:`.record`: GNM and BDD100K recordings, topological maps (and their ``sim.json``).
 
 See ``docs/sim.md``.
 """

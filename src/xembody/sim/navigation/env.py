@@ -31,6 +31,7 @@ from xembody.sim.engine.geometry import quat_from_yaw, quat_mul, wrap_angle
 from xembody.sim.engine.mjcf import Mjcf
 from xembody.sim.engine.randomize import ModelDefaults, jitter_camera, randomize_lights
 from xembody.sim.navigation import grid as occ
+from xembody.sim.navigation.expert import PathFollower
 from xembody.sim.navigation.lens import LensRemap
 from xembody.sim.navigation.robots import MobileRobot, build_robot, get_robot
 from xembody.sim.navigation.scenes import Scene, make_scene
@@ -281,14 +282,10 @@ class NavigationEnv(MujocoEnv):
     def make_expert(self, excursion_rate: float = 0.0):
         """The scripted expert of this episode (plans were made at reset); ``excursion_rate``:
         its drifts off the path per second, for recovery data (see :mod:`.expert`)."""
-        from xembody.sim.navigation.expert import PathFollower
-
         return PathFollower(self, self.path, self.episode_rng(1), excursion_rate=excursion_rate)
 
     def make_route_expert(self, noise: float = 0.3):
         """A steadier expert at the robot's nominal speed, for recording topological maps."""
-        from xembody.sim.navigation.expert import PathFollower
-
         return PathFollower(self, self.path, self.episode_rng(1), speed=self.robot.speed,
                             noise=noise)
 

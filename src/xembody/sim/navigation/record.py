@@ -42,9 +42,17 @@ from pathlib import Path
 import numpy as np
 
 from xembody.atomic import remove_abandoned, replace_dir, temp_dir_beside, write_json_atomic
+from xembody.data.episode import DataError
+from xembody.data.formats.bdd100k import write_bdd100k_clip
+from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
+from xembody.data.formats.topomap import TopologicalMap
+from xembody.data.places import write_places
+from xembody.sim.envs import mobile_env_class
+from xembody.sim.navigation.env import NavigationEnv
 from xembody.sim.navigation.grid import path_length
 from xembody.sim.navigation.robots import get_robot
 from xembody.sim.navigation.scenes import EVALUATION_SCENES, SCENES, TRAINING_SCENES, WORLD_VERSION
+from xembody.sim.record import record_episodes
 
 log = logging.getLogger(__name__)
 
@@ -100,8 +108,6 @@ class NavRecordConfig:
                              f"{self.runs_per_route!r}")
 
     def make_env(self):
-        from xembody.sim.navigation.env import NavigationEnv
-
         return NavigationEnv(self.embodiment, self.task, image_size=self.image_size,
                              randomize=self.randomize, terminate_on_success=False,
                              redraw_rate=self.redraw_rate)
@@ -205,8 +211,6 @@ def _record_into(stage: Path, name: str, config: NavRecordConfig, episodes: int,
                  progress: bool) -> None:
     """Record ``episodes`` and hand each to ``write_episode(i, episode) -> (metadata row,
     positions written [T, 2])``, then write the dataset's summary into ``stage / name``."""
-    from xembody.sim.record import record_episodes
-
     metas, steps = [], []
     stream = record_episodes(config, episodes, seed_start=seed_start, workers=workers,
                              keep_failures=keep_failures, progress=progress)
@@ -235,9 +239,6 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
 
     ``places.json`` (:mod:`xembody.data.places`) groups the trajectories by layout: the poses
     of one layout's runs share its frame."""
-    from xembody.data.formats.gnm import write_gnm_splits, write_gnm_trajectory
-    from xembody.data.places import write_places
-
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
@@ -318,8 +319,6 @@ def record_bdd100k_dataset(episodes: int, out_dir: str | Path, *, embodiment: st
     """Record ``episodes`` drives into ``out_dir/sim_<embodiment>_<scene>`` (BDD100K layout,
     module docstring; ``gps_rate_hz``: default the 4 Hz control rate); returns the dataset
     root."""
-    from xembody.data.formats.bdd100k import write_bdd100k_clip
-
     check_pair(embodiment, scene)
     if image_size[0] % 2 or image_size[1] % 2:
         raise ValueError(f"image_size: video frames need even sizes, got {list(image_size)}")
@@ -376,10 +375,9 @@ def record_map(embodiment: str, scene: str, seed: int, out: str | Path, *,
     arm takes over. Returns a summary (path, nodes, length, collisions,
     success).
     """
-    from xembody.deploy.navigator import TopologicalMap
-
-    env = _map_env_class(embodiment)(embodiment, scene, image_size=image_size, layout_seed=seed,
-                                     randomize=randomize, terminate_on_success=False)
+    env = mobile_env_class(embodiment)(embodiment, scene, image_size=image_size,
+                                       layout_seed=seed, randomize=randomize,
+                                       terminate_on_success=False)
     try:
         obs, info = env.reset(seed=seed)
         expert = env.make_route_expert(noise)
@@ -404,20 +402,8 @@ def record_map(embodiment: str, scene: str, seed: int, out: str | Path, *,
     return {"path": str(path), **summary}
 
 
-def _map_env_class(embodiment: str):
-    if embodiment == "mobile_aloha":
-        from xembody.sim.mobile_manipulation.env import MobileManipulationEnv
-
-        return MobileManipulationEnv
-    from xembody.sim.navigation.env import NavigationEnv
-
-    return NavigationEnv
-
-
 def read_map_sidecar(map_dir: str | Path) -> dict:
     """The ``sim.json`` of a simulator-recorded map (DataError when missing or malformed)."""
-    from xembody.data.episode import DataError
-
     file = Path(map_dir) / MAP_SIDECAR
     try:
         meta = json.loads(file.read_text())
@@ -428,28 +414,3 @@ def read_map_sidecar(map_dir: str | Path) -> dict:
         if not isinstance(meta.get(key), kind):
             raise DataError(f"{file}: '{key}': expected {kind.__name__}, got {meta.get(key)!r}")
     return meta
-
-
-def map_env(map_dir: str | Path, *, embodiment: str | None = None,
-            image_size: tuple[int, int] | None = None,
-            start_noise: tuple[float, float] = (0.15, 0.1), max_steps: int | None = None,
-            render: bool = True):
-    """The evaluation env of a recorded map: its scene layout, start at node 0 (perturbed by
-    ``start_noise`` per episode seed), goal at the last node's place, and a step limit of twice
-    the map's length plus 20 steps unless ``max_steps``. ``embodiment`` may differ from the
-    robot that recorded the map."""
-    from xembody.deploy.navigator import TopologicalMap
-
-    meta = read_map_sidecar(map_dir)
-    topomap = TopologicalMap.load(map_dir)
-    if topomap.poses is None:
-        from xembody.data.episode import DataError
-
-        raise DataError(f"{map_dir}: the map has no poses to score a run against")
-    size = image_size or tuple(meta.get("image_size", (96, 96)))
-    limit = max_steps or 2 * len(topomap) + 20
-    embodiment = embodiment or meta["embodiment"]
-    return _map_env_class(embodiment)(embodiment, meta["scene"], image_size=size,
-                                      layout_seed=meta["layout_seed"], start=topomap.poses[0],
-                                      goal=topomap.poses[-1][:2], start_noise=start_noise,
-                                      max_steps=limit, render=render)

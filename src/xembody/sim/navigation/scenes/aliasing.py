@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from xembody.sim.envs import mobile_env_class
+
 TIE = 1e-9
 
 
@@ -68,10 +70,8 @@ def route_images(embodiment: str, scene: str, layout: int, *, size: int = 64,
     """Forward images ``uint8 [T, size, size, 3]`` of the route expert (nominal speed, less
     noise) on layout ``layout`` of ``scene``, episode seed = layout seed, with the drawn look:
     exactly the nodes ``record-map`` saves (training families: the route drawn for it)."""
-    from xembody.sim.navigation.record import _map_env_class
-
-    env = _map_env_class(embodiment)(embodiment, scene, image_size=(size, size),
-                                     layout_seed=layout, terminate_on_success=False)
+    env = mobile_env_class(embodiment)(embodiment, scene, image_size=(size, size),
+                                       layout_seed=layout, terminate_on_success=False)
     try:
         obs, _ = env.reset(seed=layout)
         expert = env.make_route_expert(noise)

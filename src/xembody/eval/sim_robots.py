@@ -1,5 +1,6 @@
 """The simulator's embodiments behind the deploy runtime's :class:`~xembody.deploy.robot.Robot`
-interface, so the runtime drives a simulated robot exactly as it drives a real one.
+interface, so the runtime drives a simulated robot exactly as it drives a real one (the
+evaluation's closed loop; the simulator itself knows nothing of the runtime).
 
 | adapter | env | cameras (key: role) | commands |
 |---|---|---|---|
@@ -29,6 +30,10 @@ from xembody.deploy.robot import (
     RobotInfo,
     VelocityCommand,
 )
+from xembody.sim.envs import make_env
+from xembody.sim.manipulation.env import ManipulationEnv
+from xembody.sim.mobile_manipulation.env import MobileManipulationEnv
+from xembody.sim.navigation.env import NavigationEnv
 
 ARM_CAMERA_KEYS = {"wrist": "wrist_image", "third_person": "image"}
 
@@ -173,23 +178,14 @@ class SimMobileManipulator(SimRobot):
         return self.env.pose()
 
 
+ADAPTERS: dict[type, type[SimRobot]] = {ManipulationEnv: SimArmRobot,
+                                        NavigationEnv: SimNavRobot,
+                                        MobileManipulationEnv: SimMobileManipulator}
+
+
 def make_robot(embodiment: str, task: str, *, seed: int = 0, **env_kwargs) -> SimRobot:
     """The adapter for ``embodiment`` doing ``task`` (an arm task, a navigation scene, or
-    ``egg_kitchen`` for ``mobile_aloha``); ``env_kwargs`` go to the env."""
-    from xembody.sim.manipulation.arms import EMBODIMENTS
-    from xembody.sim.navigation.robots import ROBOTS
-
-    if embodiment == "mobile_aloha":
-        from xembody.sim.mobile_manipulation.env import MobileManipulationEnv
-
-        return SimMobileManipulator(MobileManipulationEnv(embodiment, task, **env_kwargs), seed)
-    if embodiment in ROBOTS:
-        from xembody.sim.navigation.env import NavigationEnv
-
-        return SimNavRobot(NavigationEnv(embodiment, task, **env_kwargs), seed)
-    if embodiment in EMBODIMENTS:
-        from xembody.sim.manipulation.env import ManipulationEnv
-
-        return SimArmRobot(ManipulationEnv(embodiment, task, **env_kwargs), seed)
-    raise KeyError(f"unknown embodiment '{embodiment}'; known: "
-                   f"{sorted([*EMBODIMENTS, *ROBOTS, 'mobile_aloha'])}")
+    ``egg_kitchen`` for ``mobile_aloha``; :mod:`xembody.sim.envs`); ``env_kwargs`` go to the
+    env."""
+    env = make_env(embodiment, task, **env_kwargs)
+    return ADAPTERS[type(env)](env, seed)

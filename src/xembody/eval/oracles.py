@@ -1,8 +1,13 @@
-"""A privileged navigation "policy" for checking the deploy runtime in the simulator.
+"""Privileged "policies" for checking the deploy runtime in the simulator: they answer
+:meth:`~xembody.deploy.policy.Policy.predict` with a :class:`~xembody.policy_output.PolicyOutput`
+from the simulator's true state, so that whatever fails with them is not a model's fault. The
+evaluation's ``expert`` agent is them (:mod:`xembody.eval.mobile`).
 
-:class:`OraclePolicy` answers :meth:`~xembody.deploy.policy.Policy.predict` calls the way a
-perfect model would, from the simulator's true state instead of the images: the temporal
-distance from the robot to a map node is the number of map steps from the node nearest to the
+- :class:`OraclePolicy`: distances and waypoints for the navigator, from the robot's pose.
+- :class:`ArmOraclePolicy`: the mobile manipulator's arm, the tabletop expert.
+
+:class:`OraclePolicy` answers the way a perfect model would, from the true state instead of
+the images: the temporal distance from the robot to a map node is the number of map steps from the node nearest to the
 robot's pose (position, and heading at 0.5 m per radian, so that the nodes of a turn on the
 spot stay apart; of nodes within 3 cm of the nearest, the latest, as a distance head cannot
 tell such views apart) to that node; nodes behind the robot look far, as goals in the past
@@ -22,11 +27,14 @@ still while recording) is taken as the one of them nearest to the robot along th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
 from xembody.data.alignment import navigation_to_unified
-from xembody.deploy.policy import PolicyOutput
+from xembody.policy_output import PolicyOutput
+from xembody.sim.manipulation.expert import ScriptedExpert
+from xembody.sim.mobile_manipulation.env import ArmFrameView
 
 BEHIND = 10.0  # steps added to the distance of a node the robot has passed
 TURN_STEP = 0.02  # m: the waypoint that turns the robot on the spot at the end of the route
@@ -46,7 +54,7 @@ class OraclePolicy:
 
     Args:
         pose: callable returning the robot's true ``(x, y, yaw)``.
-        topomap: the :class:`~xembody.deploy.navigator.TopologicalMap` (with poses).
+        topomap: the :class:`~xembody.data.formats.topomap.TopologicalMap` (with poses).
         config: history length and chunk size.
     """
 
@@ -133,3 +141,21 @@ class OraclePolicy:
         rel = points - pose[:2]
         c, s = np.cos(pose[2]), np.sin(pose[2])
         return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+
+
+class ArmOraclePolicy:
+    """A privileged arm "policy" for the mobile manipulator: the tabletop expert, planned in the
+    arm's frame when the arm takes over, answering ``predict`` calls (the first action of each
+    chunk is the expert's next action). For checking the hand-over runtime; not a model."""
+
+    def __init__(self, env, chunk: int = 4):
+        self.env = env
+        self.config = SimpleNamespace(num_frames=1, chunk=chunk)
+        self.expert = None
+
+    def predict(self, obs, goal=None, *, dataset, num_samples=1, seed=None, goal_mask=None):
+        if self.expert is None:  # planned from the state at the hand-over
+            self.expert = ScriptedExpert(ArmFrameView(self.env), np.random.default_rng(0))
+        raw = np.zeros((1, max(1, num_samples), self.config.chunk, 7), np.float32)
+        raw[0, :, 0] = self.expert.unified()
+        return PolicyOutput(raw, raw, np.zeros(1, np.float32), np.zeros((1, 1), np.float32))
