@@ -6,7 +6,7 @@ the held-out evaluation scenes, one package module per family:
 - :mod:`.floorplan`: rooms and corridors on a lattice of cells, their walls;
 - :mod:`.office`: ``indoor``, ``eval_hallway``, ``eval_kitchen``, ``calibration``;
 - :mod:`.outdoor`: ``offroad``, ``trail``, ``sidewalk``;
-- :mod:`.road`: ``road`` (the car);
+- :mod:`.road`: ``road`` (the car), on the street grid of :mod:`.streets`;
 - ``egg_kitchen`` is built in :mod:`xembody.sim.mobile_manipulation.env` from the office parts.
 
 :data:`REGISTRY` is the one list of scenes (name, builder, what it stands in for, use, layout,
@@ -66,7 +66,8 @@ from xembody.sim.navigation.scenes.props import (
     rock,
     tree,
 )
-from xembody.sim.navigation.scenes.road import RoadGrid, build_road
+from xembody.sim.navigation.scenes.road import build_road
+from xembody.sim.navigation.scenes.streets import RoadGrid
 
 __all__ = ["REGISTRY", "SCENES", "TRAINING_SCENES", "EVALUATION_SCENES", "OTHER_SCENES",
            "STANDS_IN_FOR", "SceneEntry", "SceneOptions", "Scene", "Prim", "Look", "Floorplan",

@@ -8,7 +8,6 @@ import colorsys
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,10 +21,7 @@ from xembody.sim.navigation.robots import (
     SOLID_CONTYPE,
     VISUAL,
 )
-
-if TYPE_CHECKING:
-    from xembody.sim.navigation.scenes.road import RoadGrid
-
+from xembody.sim.navigation.scenes.streets import RoadGrid
 
 # scenes that a wrist camera sees close up: their boxes keep MuJoCo's 4 x 4 quads per face
 CLOSE_UP_FAMILIES = frozenset({"egg_kitchen"})
@@ -125,6 +121,8 @@ class Scene:
         route_length: ``(min, max)`` path length of drawn routes, metres.
         lanes: the street grid of a road scene.
         extras: whatever else a task needs to know about the layout (e.g. where a table is).
+        split: the texture stream its builder draws from: ``eval`` for the evaluation scenes
+            (never seen in training), ``fixed`` for the calibration room, ``train`` otherwise.
     """
 
     family: str
@@ -145,18 +143,12 @@ class Scene:
     description: str = ""
     extras: dict = field(default_factory=dict)
     options: SceneOptions = field(default_factory=SceneOptions)
+    split: str = "train"
 
     @property
     def evaluation(self) -> bool:
-        from xembody.sim.navigation.scenes import EVALUATION_SCENES
-
-        return self.family in EVALUATION_SCENES
-
-    @property
-    def split(self) -> str:
-        """The texture stream: ``eval`` for evaluation scenes (never seen in training),
-        ``fixed`` for the calibration room, ``train`` otherwise."""
-        return "eval" if self.evaluation else "fixed" if self.family == "calibration" else "train"
+        """An evaluation scene (its textures are never seen in training)."""
+        return self.split == "eval"
 
     def look(self, name: str, builtin: str, rgb1, rgb2, **kwargs) -> str:
         """Register a material with a builtin texture; returns its name."""

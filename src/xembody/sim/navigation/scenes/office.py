@@ -163,7 +163,7 @@ def build_hallway(seed: int, rng) -> Scene:
     cells = set(path)
     passages = {frozenset((a, b)) for a, b in zip(path[:-1], path[1:])}
     plan = Floorplan(cells, passages, cell)
-    scene = Scene("eval_hallway", seed, plan.bounds(0.3), 0.1,
+    scene = Scene("eval_hallway", seed, plan.bounds(0.3), 0.1, split="eval",
                   description=f"office hallway, {shape}-shaped, runs {runs} x {cell:.1f} m")
     scene.allowed = plan.contains
     sky_and_sun(scene, rng, indoor=True)
@@ -185,7 +185,7 @@ def build_kitchen(seed: int, rng) -> Scene:
     passages = {frozenset((a, b)) for a in cells for b in cells
                 if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1}
     plan = Floorplan(cells, passages, cell)
-    scene = Scene("eval_kitchen", seed, plan.bounds(0.3), 0.1,
+    scene = Scene("eval_kitchen", seed, plan.bounds(0.3), 0.1, split="eval",
                   description=f"open kitchen, {nx * cell:.1f} x {ny * cell:.1f} m")
     scene.allowed = plan.contains
     sky_and_sun(scene, rng, indoor=True)
@@ -260,7 +260,7 @@ def build_calibration(seed: int, rng) -> Scene:
     passages = {frozenset((a, b)) for a in cells for b in cells
                 if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1}
     plan = Floorplan(cells, passages, 2.5, origin=(-5.0, -5.0))
-    scene = Scene("calibration", seed, plan.bounds(0.3), 0.1,
+    scene = Scene("calibration", seed, plan.bounds(0.3), 0.1, split="fixed",
                   description="plain 10 x 10 m room for camera checks (the same for every seed)")
     scene.allowed = plan.contains
     # kept plain on purpose: the camera checks find the floor-wall edge by colour (the lens's
