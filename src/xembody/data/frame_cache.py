@@ -44,11 +44,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from PIL import __version__ as pillow
+from tqdm import tqdm
 
 from xembody.atomic import atomic_dir
 from xembody.data.episode import DataError
 from xembody.data.index import DatasetIndex, EpisodeEntry
 from xembody.data.normalization import cache_dir_for
+from xembody.data.sampling import usable_cameras
 from xembody.data.transforms import preprocess_image
 
 log = logging.getLogger(__name__)
@@ -81,8 +84,6 @@ def cached_entries(index: DatasetIndex, camera: str) -> list[EpisodeEntry]:
 
 def cache_key(index: DatasetIndex, camera: str, size: tuple[int, int],
               identity: list[list] | None = None) -> str:
-    from PIL import __version__ as pillow
-
     parts = {
         "format": FORMAT, "version": VERSION, "preprocess": PREPROCESS_VERSION, "pillow": pillow,
         "spec": index.spec.to_json(), "camera": camera, "size": [int(s) for s in size],
@@ -282,8 +283,6 @@ def build_store(index: DatasetIndex, camera: str, size: tuple[int, int], *,
     _remove_leftovers(final)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=total, desc=f"frame cache {index.name}/{camera}", unit="frame",
                    dynamic_ncols=True, leave=False)
     offsets: dict[str, list[int]] = {}
@@ -375,8 +374,6 @@ def _remove_leftovers(final: Path, older_than_s: float = 3600.0) -> None:
 
 def needed_cameras(index: DatasetIndex, views: str) -> list[str]:
     """The cameras samples may draw under ``views``, in spec order."""
-    from xembody.data.sampling import usable_cameras
-
     used = {c for split in ("train", "val") for e in index.entries[split]
             for c in usable_cameras(index, e, views)}
     return [c.key for c in index.spec.cameras if c.key in used]

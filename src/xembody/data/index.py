@@ -19,7 +19,7 @@ import logging
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -32,9 +32,6 @@ from xembody.data.normalization import ActionStats, cache_dir_for, compute_stats
 from xembody.data.places import PlaceTable, read_places
 from xembody.data.registry.spec import DatasetSpec
 from xembody.data.transforms import preprocess_image
-
-if TYPE_CHECKING:
-    from xembody.data.frame_cache import FrameStore
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +51,17 @@ class EpisodeEntry:
     @property
     def length(self) -> int:
         return self.ref.length
+
+
+class FrameSource(Protocol):
+    """What the index needs of a frame cache (:class:`~xembody.data.frame_cache.FrameStore`):
+    the camera and size it holds, and ``take(entry, indices)`` -> uint8 ``[len(indices), H, W,
+    3]``, the frames ``preprocess_image`` gives at that size."""
+
+    camera: str
+    size: tuple[int, int]
+
+    def take(self, entry: EpisodeEntry, indices) -> np.ndarray: ...
 
 
 def is_held_out(episode_id: str, val_fraction: float) -> bool:
@@ -104,7 +112,7 @@ class DatasetIndex:
         self._episode_cache_size = episode_cache
         self._episode_cache: OrderedDict[tuple, Episode] = OrderedDict()
         self._camera_cache: OrderedDict[tuple, Frames] = OrderedDict()
-        self._frame_stores: dict[tuple[str, tuple[int, int]], FrameStore] = {}
+        self._frame_stores: dict[tuple[str, tuple[int, int]], FrameSource] = {}
         self._place_tables: dict[tuple[float, float, str], PlaceTable | None] = {}
         options = dict(spec.source.reader_options)
         self.reader: DatasetReader = open_dataset(self.path, spec.format, skip_bad=skip_bad, **options)
@@ -324,7 +332,7 @@ class DatasetIndex:
             self._camera_cache.popitem(last=False)
         return frames
 
-    def attach_frame_store(self, store: FrameStore) -> None:
+    def attach_frame_store(self, store: FrameSource) -> None:
         """Serve frames of ``store.camera`` at ``store.size`` from a frame cache
         (:mod:`xembody.data.frame_cache`) from now on."""
         self._frame_stores[(store.camera, tuple(store.size))] = store
@@ -333,7 +341,7 @@ class DatasetIndex:
         self._frame_stores = {}
 
     @property
-    def frame_stores(self) -> list[FrameStore]:
+    def frame_stores(self) -> list[FrameSource]:
         return list(self._frame_stores.values())
 
     def frames_at(self, entry: EpisodeEntry, camera: str, indices: list[int],

@@ -26,6 +26,7 @@ import numpy as np
 from xembody.config import ConfigError, load_config
 from xembody.data.augment import augment_sample
 from xembody.data.episode import DataError
+from xembody.data.frame_cache import check_plan, ensure_frame_stores
 from xembody.data.index import DatasetIndex
 from xembody.data.registry import get_spec
 from xembody.data.registry.spec import DOMAINS, DatasetSpec
@@ -191,8 +192,6 @@ class Mixture:
         (:mod:`xembody.data.frame_cache`), building the missing ones where ``build``; returns
         one :class:`~xembody.data.frame_cache.CacheReport` per (dataset, camera). Samples stay
         the same bytes."""
-        from xembody.data.frame_cache import check_plan, ensure_frame_stores
-
         if build:  # refuse before building any part of it
             check_plan(self.indexes, self.sampling.image_size, self.sampling.views, max_bytes)
         reports = []
