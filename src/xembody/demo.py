@@ -24,6 +24,15 @@ from pathlib import Path
 import yaml
 
 from xembody.atomic import atomic_path, write_json_atomic
+from xembody.data.mixture import Mixture, MixtureConfig
+from xembody.eval.agents import AgentSpec
+from xembody.eval.report import markdown_table, write_report
+from xembody.eval.run import evaluate
+from xembody.eval.suites import EvalTask
+from xembody.sim.navigation.record import SIM_INFO, record_bdd100k_dataset, record_gnm_dataset
+from xembody.sim.record import record_dataset
+from xembody.train.config import TrainConfig
+from xembody.train.loop import train
 
 
 @dataclass(frozen=True)
@@ -53,9 +62,6 @@ QUICK = DemoPlan(reach_episodes=24, nav_trajectories=8, car_clips=0, train_steps
 
 def _record(plan: DemoPlan, data: Path) -> list[dict]:
     """Record the mixture's datasets (skipping any already complete in ``data``)."""
-    from xembody.sim.navigation.record import record_bdd100k_dataset, record_gnm_dataset
-    from xembody.sim.record import record_dataset
-
     size = (plan.image_size, plan.image_size)
     datasets = []
     reach = data / "sim_widowx_two_object_reach" / "1.0.0"
@@ -83,8 +89,6 @@ def _record(plan: DemoPlan, data: Path) -> list[dict]:
 
 def _check_excursions(dataset: Path, rate: float) -> None:
     """Refuse a navigation dataset left by an earlier demo that recorded another way."""
-    from xembody.sim.navigation.record import SIM_INFO
-
     recorded = json.loads((dataset / SIM_INFO).read_text()).get("excursion_rate", 0.0)
     if recorded != rate:
         raise ValueError(f"{dataset / SIM_INFO}: 'excursion_rate' is {recorded}, this demo "
@@ -150,14 +154,6 @@ def _loss_plot(run: Path, out: Path) -> str | None:
 
 def run_demo(out: Path, *, quick: bool = False) -> dict:
     """Run every stage; returns the summary also written to ``<out>/summary.json``."""
-    from xembody.data.mixture import Mixture, MixtureConfig
-    from xembody.eval.agents import AgentSpec
-    from xembody.eval.report import markdown_table, write_report
-    from xembody.eval.run import evaluate
-    from xembody.eval.suites import EvalTask
-    from xembody.train.config import TrainConfig
-    from xembody.train.loop import train
-
     plan = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)
     timings = {}

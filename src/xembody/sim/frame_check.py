@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from xembody.data.registry.spec import DatasetSpec, parse_signed_axes
+from xembody.sim.engine import mujoco
+from xembody.sim.manipulation.env import ManipulationEnv
 
 AXES = {"x": 0, "y": 1, "z": 2}
 WRIST_EXPECTED = {"x": (1.0, 0.0), "y": (0.0, 1.0)}  # (down, right) image direction of the scene
@@ -68,8 +70,6 @@ class FrameCheck:
 
 def _project(env, camera: str, points: np.ndarray) -> np.ndarray:
     """Pixel (row, col) of world points [N, 3] in ``camera`` at the env's image size."""
-    from xembody.sim.engine import mujoco
-
     cam = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
     pos, mat = env.data.cam_xpos[cam], env.data.cam_xmat[cam].reshape(3, 3)
     local = (points - pos) @ mat
@@ -98,8 +98,6 @@ def check_frames(embodiment: str, spec: DatasetSpec, *, image_size: int = 96, st
                  seed: int = 0) -> list[FrameCheck]:
     """Command unified +x and +y through ``spec`` on ``embodiment``; one result per camera
     and axis."""
-    from xembody.sim.manipulation.env import ManipulationEnv
-
     env = ManipulationEnv(embodiment, "cluttered_grasp", image_size=(image_size, image_size),
                           randomize=False, goal_images=False, terminate_on_success=False)
     magnitude = 0.6 * env.action_space.high[:6]

@@ -13,12 +13,14 @@ Frame files are not zero padded, so they are ordered numerically. The pickles ar
 
 from __future__ import annotations
 
+import io
 import os
 import pickle
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from xembody.atomic import atomic_dir, write_bytes_atomic
 from xembody.data.episode import DataError, Episode, EpisodeRef, FeatureInfo, FileFrames
@@ -42,8 +44,6 @@ def _frame_number(name: str) -> int | None:
 
 def jpeg_size(path: Path) -> tuple[int, int]:
     """``(height, width)`` of a JPEG, read from its header only (no decoding)."""
-    from PIL import Image
-
     try:
         with Image.open(path) as img:  # lazy: parses the header, decodes nothing
             width, height = img.size
@@ -267,10 +267,6 @@ class GnmReader(DatasetReader):
 
 
 def _encode_jpeg(frame: np.ndarray, where: str) -> bytes:
-    import io
-
-    from PIL import Image
-
     frame = np.asarray(frame)
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
         raise DataError(f"{where}: expected uint8 [H, W, 3], got {frame.dtype} {list(frame.shape)}")

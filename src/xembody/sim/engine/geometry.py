@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from xembody.sim.engine import mujoco
+
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
@@ -50,8 +52,6 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    from xembody.sim.engine import mujoco
-
     out = np.zeros(4)
     mujoco.mju_mat2Quat(out, np.asarray(mat, dtype=float).ravel())
     return out

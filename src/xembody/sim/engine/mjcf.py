@@ -14,6 +14,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from xembody.sim.engine import mujoco
+
 
 def fmt(value) -> str:
     """One MJCF attribute value as text."""
@@ -94,6 +96,4 @@ class Mjcf:
 
     def compile(self):
         """The compiled ``mujoco.MjModel``."""
-        from xembody.sim.engine import mujoco
-
         return mujoco.MjModel.from_xml_string(self.to_xml())

@@ -26,6 +26,7 @@ from typing import Literal
 
 import numpy as np
 
+from xembody.sim.engine import mujoco
 from xembody.sim.engine.geometry import look_at_xyaxes
 from xembody.sim.engine.mjcf import Mjcf, sub
 
@@ -326,8 +327,6 @@ def arm_handles(model) -> dict:
     """MuJoCo ids of the parts :func:`build_arm` creates, for the envs that drive the arm:
     ``gripper`` (body), ``gripper_qpos``, ``target_mocap``, ``link_mocap`` (per drawn link),
     ``fingers`` (actuator), ``finger_qpos`` and ``finger_geoms`` (left, right)."""
-    from xembody.sim.engine import mujoco
-
     name = lambda kind, n: mujoco.mj_name2id(model, kind, n)  # noqa: E731
     body = mujoco.mjtObj.mjOBJ_BODY
     gripper = name(body, "gripper")
