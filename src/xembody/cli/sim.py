@@ -294,57 +294,27 @@ def cmd_gallery(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from xembody.sim.manipulation.arms import EMBODIMENTS
-    from xembody.sim.manipulation.tasks import EVALUATION_TASKS, TASKS
-    from xembody.sim.mobile_manipulation.env import ALOHA_ARM, SCENE
-    from xembody.sim.navigation.robots import MOBILE_ALOHA_BASE, ROBOTS
-    from xembody.sim.navigation.scenes import (
-        EVALUATION_SCENES,
-        SCENES,
-        STANDS_IN_FOR,
-        TRAINING_SCENES,
-    )
+    from xembody.sim.catalogue import catalogue
 
-    arms = {name: {"description": e.description, "stands_in_for": e.stands_in_for,
-                   "control_rate_hz": e.control_rate_hz, "cameras": e.roles,
-                   "spec": f"sim_{name}"} for name, e in EMBODIMENTS.items()}
-    tasks = {name: {"description": cls.description, "evaluation": name in EVALUATION_TASKS,
-                    "time_limit_s": cls.time_limit_s} for name, cls in TASKS.items()}
-    mobile = {name: {"description": r.description, "stands_in_for": r.stands_in_for,
-                     "control_rate_hz": r.control_rate_hz, "action": r.action_doc(),
-                     "cameras": ["forward"], "scenes": list(r.training_scenes),
-                     "spec": f"sim_{name}" if r.training_scenes else None}
-              for name, r in ROBOTS.items()}
-    mobile[ALOHA_ARM.name] = {"description": MOBILE_ALOHA_BASE.description,
-                              "stands_in_for": MOBILE_ALOHA_BASE.stands_in_for,
-                              "control_rate_hz": MOBILE_ALOHA_BASE.control_rate_hz,
-                              "action": "base v m/s, w rad/s + unified 7-D arm action",
-                              "cameras": ["forward", "wrist"], "scenes": [], "spec": None}
-    scenes = {name: {"stands_in_for": STANDS_IN_FOR[name],
-                     "use": ("evaluation" if name in EVALUATION_SCENES else
-                             "training data" if name in TRAINING_SCENES else "camera checks")}
-              for name in SCENES}
-    scenes[SCENE] = {"stands_in_for": "the paper's Egg Nav/Pick/Place (mobile_aloha only)",
-                     "use": "evaluation"}
+    everything = catalogue()
     if args.json:
-        print(json.dumps({"embodiments": arms, "tasks": tasks, "mobile_robots": mobile,
-                          "scenes": scenes}, indent=2))
+        print(json.dumps(everything, indent=2))
         return 0
     print("embodiments:")
-    for name, info in arms.items():
+    for name, info in everything["embodiments"].items():
         print(f"  {name:13s} {info['control_rate_hz']:4g} Hz  cameras {'+'.join(info['cameras'])}"
               f"  spec {info['spec']}\n      {info['description']}")
     print("tasks:")
-    for name, info in tasks.items():
+    for name, info in everything["tasks"].items():
         kind = "evaluation" if info["evaluation"] else "training data"
         print(f"  {name:22s} ({kind}, {info['time_limit_s']:g} s) {info['description']}")
     print("mobile robots:")
-    for name, info in mobile.items():
+    for name, info in everything["mobile_robots"].items():
         spec = f"  spec {info['spec']}" if info["spec"] else "  (never in training data)"
         print(f"  {name:13s} {info['control_rate_hz']:4g} Hz  [{info['action']}]{spec}\n"
               f"      {info['description']}")
     print("scenes:")
-    for name, info in scenes.items():
+    for name, info in everything["scenes"].items():
         print(f"  {name:14s} ({info['use']}) {info['stands_in_for']}")
     return 0
 

@@ -11,6 +11,7 @@
   and topological maps.
 - :mod:`xembody.sim.mobile_manipulation`: ``mobile_aloha`` and the Egg Nav/Pick/Place task.
 - :mod:`xembody.sim.envs`: which environment simulates each embodiment.
+- :mod:`xembody.sim.catalogue`: every embodiment, task and scene (``xembody sim list``).
 - :mod:`xembody.sim.record`: expert episodes -> RLDS datasets (``xembody sim record``).
 - :mod:`xembody.sim.frame_check`: checks a registry spec's axis mapping in the images.
 - :mod:`xembody.sim.gallery`: pictures and videos of everything (``xembody sim gallery``).
