@@ -28,8 +28,9 @@ demo-quick: $(STAMP)
 walkthrough: $(STAMP)
 	$(BIN)/xembody data walkthrough --out runs/walkthrough
 
+# --durations: the suite's slowest tests, so a test that got slow shows up in every run
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
