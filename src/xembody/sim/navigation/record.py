@@ -17,8 +17,9 @@
   centimetres on average, a few tenths of a metre at the exit of a turn).
 - :func:`record_map`: drive the expert along an evaluation scene's route and save the
   topological map (4 Hz images with the poses kept for scoring) in
-  :class:`~xembody.deploy.navigator.TopologicalMap`'s layout, plus ``sim.json`` naming the
-  scene so :func:`map_env` can rebuild it.
+  :class:`~xembody.data.formats.topomap.TopologicalMap`'s layout, plus ``sim.json`` naming
+  the scene (:func:`read_map_sidecar`) so that the evaluation
+  (:func:`xembody.eval.mobile.map_env`) can rebuild it.
 
 Trajectory ``i`` is the ``i``-th seed from ``seed_start`` whose expert reached the goal without
 a collision (``keep_failures`` keeps every seed). Every tenth trajectory (index 9, 19, ...)
