@@ -38,6 +38,11 @@ def register(subparsers) -> None:
                    help="navigation: predicted steps under which a map node counts as reached "
                         "(default 3, NoMaD's); a head whose reading of the node it stands on "
                         "is higher (`xembody model probe-distance`, g = 0) needs more")
+    p.add_argument("--oracle", choices=["waypoints", "distances"],
+                   help="navigation, with --agent policy: take this output from the true state "
+                        "instead of the checkpoint, to see which fails in closed loop: "
+                        "'waypoints' (the distance head localizes, the true route drives) or "
+                        "'distances' (the true pose localizes, the action head drives)")
     p.add_argument("--image-size", type=int, help="rendered image size (default: the model's)")
     p.add_argument("--videos", type=int, default=2, help="episodes per task saved as mp4 (default 2)")
     p.add_argument("--seed-start", type=int, help="first evaluation seed (default 100000)")
@@ -65,14 +70,22 @@ def cmd_eval(args) -> int:
         raise ConfigError(f"--search-ahead: must be >= 1 node, got {args.search_ahead}")
     if not args.close_threshold > 0:
         raise ConfigError(f"--close-threshold: must be > 0 steps, got {args.close_threshold}")
+    if args.oracle and args.agent != "policy":
+        raise ConfigError(f"--oracle: replaces an output of a policy; --agent {args.agent} "
+                          "has no model outputs to replace")
     spec = AgentSpec(args.agent, checkpoint=args.checkpoint, dataset=args.dataset,
                      camera=args.camera, node_spacing_s=args.node_spacing,
                      lost_distance=args.lost_distance, search_ahead=args.search_ahead,
-                     close_threshold=args.close_threshold)
+                     close_threshold=args.close_threshold, oracle=args.oracle)
     try:
         tasks = select_tasks(suite_tasks(args.suite), args.task)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    if args.oracle and any(t.suite == "manipulation" for t in tasks):
+        raise ConfigError(f"--oracle: replaces a navigation output (waypoints or distances); "
+                          f"the {args.suite} suite has manipulation tasks "
+                          f"({', '.join(t.key for t in tasks if t.suite == 'manipulation')}); "
+                          "use --suite navigation")
     image_size = args.image_size or 64
     if args.agent == "policy":
         from xembody.deploy.policy import Policy

@@ -17,6 +17,9 @@ from xembody.data.alignment import unified_to_navigation
 from xembody.deploy.manipulation import ManipulationConfig, ManipulationRunner
 from xembody.policy_output import PolicyOutput
 
+# the navigation outputs a policy agent may take from the oracle (HalfOraclePolicy)
+ORACLE_PARTS = ("waypoints", "distances")
+
 
 @dataclass(frozen=True)
 class AgentSpec:
@@ -37,7 +40,14 @@ class AgentSpec:
         search_ahead: followed nodes that search covers (``NavigatorConfig.search_ahead``).
         close_threshold: predicted steps under which a node counts as reached
             (``NavigatorConfig.close_threshold``, NoMaD 3).
+        oracle: navigation only, for ``policy``: take this output from the oracle instead of
+            the checkpoint, ``waypoints`` (the distance head localizes, the true route drives)
+            or ``distances`` (the true pose localizes, the action head drives), to tell which
+            of the two fails (:class:`~xembody.eval.oracles.HalfOraclePolicy`); None: neither.
         device: torch device of the policy.
+
+    Raises:
+        ValueError: ``oracle`` is not one of :data:`ORACLE_PARTS`, or given for a non-policy.
     """
 
     kind: Literal["policy", "expert", "random"]
@@ -49,13 +59,25 @@ class AgentSpec:
     lost_distance: float | None = None
     search_ahead: int | None = None
     close_threshold: float = 3.0
+    oracle: str | None = None
     device: str = "cpu"
+
+    def __post_init__(self):
+        if self.oracle is not None and (self.kind != "policy" or self.oracle not in ORACLE_PARTS):
+            raise ValueError(f"oracle: {self.oracle!r} for agent {self.kind!r}; a policy agent "
+                             f"takes one of {list(ORACLE_PARTS)} from the oracle")
 
     @property
     def label(self) -> str:
         if self.kind == "policy":
-            return f"policy ({self.checkpoint})"
+            oracle = f" + oracle {self.oracle}" if self.oracle else ""
+            return f"policy ({self.checkpoint}){oracle}"
         return self.kind
+
+    @property
+    def trace_name(self) -> str:
+        """The agent's folder name under ``traces/``: its kind, ``+oracle_<part>`` if any."""
+        return self.kind + (f"+oracle_{self.oracle}" if self.oracle else "")
 
 
 class ExpertAgent:

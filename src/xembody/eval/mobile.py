@@ -36,7 +36,7 @@ from xembody.eval.agents import (
     default_dataset,
     load_policy,
 )
-from xembody.eval.oracles import ArmOraclePolicy, OraclePolicy
+from xembody.eval.oracles import ArmOraclePolicy, HalfOraclePolicy, OraclePolicy
 from xembody.eval.sim_robots import SimMobileManipulator, SimNavRobot, base_limits
 from xembody.sim.envs import mobile_env_class
 from xembody.sim.navigation.record import read_map_sidecar, record_map
@@ -146,7 +146,10 @@ def _navigation_policy(spec: AgentSpec, robot, topomap, embodiment: str, seed: i
     if spec.kind == "random":
         return RandomNavigationPolicy(seed), "random"
     policy = load_policy(spec.checkpoint, spec.device)
-    return policy, spec.dataset or default_dataset(policy, embodiment, navigation=True)
+    dataset = spec.dataset or default_dataset(policy, embodiment, navigation=True)
+    if spec.oracle is not None:
+        policy = HalfOraclePolicy(policy, OraclePolicy(robot.pose, topomap), spec.oracle)
+    return policy, dataset
 
 
 def _parts(robot, spec, topomap, embodiment, seed):

@@ -5,6 +5,9 @@ evaluation's ``expert`` agent is them (:mod:`xembody.eval.mobile`).
 
 - :class:`OraclePolicy`: distances and waypoints for the navigator, from the robot's pose.
 - :class:`ArmOraclePolicy`: the mobile manipulator's arm, the tabletop expert.
+- :class:`HalfOraclePolicy`: a trained policy with one of its two navigation outputs (the
+  distances that localize it, or the waypoints that drive it) taken from :class:`OraclePolicy`,
+  to tell which of them fails in closed loop.
 
 :class:`OraclePolicy` answers the way a perfect model would, from the true state instead of
 the images: the temporal distance from the robot to a map node is the number of map steps from the node nearest to the
@@ -26,12 +29,13 @@ still while recording) is taken as the one of them nearest to the robot along th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import SimpleNamespace
 
 import numpy as np
 
 from xembody.data.alignment import navigation_to_unified
+from xembody.eval.agents import ORACLE_PARTS
 from xembody.policy_output import PolicyOutput
 from xembody.sim.manipulation.expert import ScriptedExpert
 from xembody.sim.mobile_manipulation.env import ArmFrameView
@@ -141,6 +145,53 @@ class OraclePolicy:
         rel = points - pose[:2]
         c, s = np.cos(pose[2]), np.sin(pose[2])
         return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+
+
+class HalfOraclePolicy:
+    """A trained policy navigating with one output replaced by the oracle's.
+
+    ``oracle="waypoints"``: the policy's distance head localizes the robot on the map and
+    decides when the goal is reached, the oracle's waypoints drive it along the true route (what
+    the navigation would score with a perfect action head). ``oracle="distances"``: the oracle's
+    distances localize, the policy's waypoints towards the subgoal it picks drive (a perfect
+    distance head). Everything else (``config``, ``preprocess``, ``datasets``) is the policy's,
+    so the navigator runs exactly as with the policy alone.
+
+    Args:
+        policy: a :class:`~xembody.deploy.policy.Policy`.
+        oracle: an :class:`OraclePolicy` on the same map and robot.
+        part: which output the oracle gives, one of :data:`ORACLE_PARTS`.
+    Raises:
+        ValueError: ``part`` is not one of :data:`ORACLE_PARTS`.
+    """
+
+    def __init__(self, policy, oracle: OraclePolicy, part: str):
+        if part not in ORACLE_PARTS:
+            raise ValueError(f"oracle part: expected one of {ORACLE_PARTS}, got {part!r}")
+        self.policy, self.oracle, self.part = policy, oracle, part
+        self.config = policy.config
+        self.datasets = policy.datasets
+        self.preprocess = policy.preprocess
+
+    def trained_goal_range(self, navigation: bool):
+        return self.policy.trained_goal_range(navigation)
+
+    def predict(self, obs_history, goal=None, *, dataset: str, num_samples: int = 1,
+                goal_mask=None, seed=None) -> PolicyOutput:
+        """As :meth:`~xembody.deploy.policy.Policy.predict`, with the oracle's part."""
+        if self.part == "distances":
+            truth = self.oracle.predict(obs_history, goal, dataset=dataset, num_samples=0)
+            if num_samples == 0:
+                return truth
+            out = self.policy.predict(obs_history, goal, dataset=dataset, num_samples=num_samples,
+                                      goal_mask=goal_mask, seed=seed)
+            return replace(out, distance=truth.distance)
+        out = self.policy.predict(obs_history, goal, dataset=dataset, num_samples=0,
+                                  goal_mask=goal_mask)
+        if num_samples == 0:
+            return out
+        truth = self.oracle.predict(obs_history, goal, dataset=dataset, num_samples=num_samples)
+        return replace(truth, distance=out.distance, embedding=out.embedding)
 
 
 class ArmOraclePolicy:

@@ -112,7 +112,7 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
 
     ``videos`` episodes per task are recorded to ``<out>/videos/`` (mp4). Every navigation
     episode writes its per-step navigator decisions to
-    ``<out>/traces/<agent kind>/<robot>_<scene>_seed<k>.jsonl``, one folder per agent kind, so
+    ``<out>/traces/<agent kind>[+oracle_<part>]/<robot>_<scene>_seed<k>.jsonl``, one folder per agent kind, so
     that the references evaluated into the same folder (as the demo does) keep the policy's
     (see :func:`~xembody.eval.mobile.navigation_trace`). Navigation maps are recorded once into
     ``maps_dir`` (default ``<out>/maps``) and reused.
@@ -125,12 +125,12 @@ def evaluate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: int, *, wo
     for task in tasks:
         for i in range(episodes):
             video_dir = str(out / "videos") if (out is not None and i < videos) else None
-            trace_dir = str(out / "traces" / agent.kind) if out is not None else None
+            trace_dir = str(out / "traces" / agent.trace_name) if out is not None else None
             jobs.append((task, agent, seed_start + i, image_size, video_dir, str(maps_dir),
                          trace_dir))
     bar = None
     if progress:
-        bar = tqdm(total=len(jobs), desc=f"eval {agent.kind}", unit="episode", dynamic_ncols=True)
+        bar = tqdm(total=len(jobs), desc=f"eval {agent.trace_name}", unit="episode", dynamic_ncols=True)
     results = []
     if workers <= 1:
         _init_worker()
@@ -200,5 +200,6 @@ def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict
             "videos": [r["video"] for r in rows if "video" in r],
         }
     return {"agent": agent.label, "agent_spec": {"kind": agent.kind, "checkpoint": agent.checkpoint,
-                                                  "dataset": agent.dataset, "camera": agent.camera},
+                                                  "dataset": agent.dataset, "camera": agent.camera,
+                                                  "oracle": agent.oracle},
             "tasks": summary}
