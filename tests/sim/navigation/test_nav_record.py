@@ -262,3 +262,18 @@ def test_gnm_recording_does_not_depend_on_the_worker_count(tmp_path):
     assert len(files) > 3 * 20
     for name in files:
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_a_robot_without_a_route_in_the_scene_is_named_not_a_traceback(tmp_path, capsys):
+    from xembody.cli.main import main
+    from xembody.sim.navigation.env import NoRouteError
+
+    with pytest.raises(NoRouteError, match="robot 'car' .* no route in scene 'eval_hallway'"):
+        record_map("car", "eval_hallway", 0, tmp_path / "map", image_size=(16, 16))
+    assert not (tmp_path / "map").exists()  # nothing half-written
+    code = main(["sim", "record-map", "--embodiment", "car", "--scene", "eval_hallway",
+                 "--out", str(tmp_path / "map2")])
+    err = capsys.readouterr().err
+    # exit status 2, as for the sim commands' other bad arguments
+    assert code == 2 and "error: robot 'car'" in err and "trained in: road" in err
+    assert "Traceback" not in err

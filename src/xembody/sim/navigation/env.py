@@ -25,6 +25,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from xembody.config import ConfigError
 from xembody.sim.engine import mujoco
 from xembody.sim.engine.env import MujocoEnv
 from xembody.sim.engine.geometry import quat_from_yaw, quat_mul, wrap_angle
@@ -204,7 +205,12 @@ class NavigationEnv(MujocoEnv):
             noise_m, noise_rad = self.start_noise
             start[:2] += rng.normal(0.0, noise_m, 2)
             start[2] = float(wrap_angle(start[2] + rng.normal(0.0, noise_rad)))
-        path = plan_route(self.costmap, rng, scene, start=start, goal=goal)
+        try:
+            path = plan_route(self.costmap, rng, scene, start=start, goal=goal)
+        except NoRouteError as exc:
+            raise NoRouteError(f"robot {self.robot.name!r} (footprint radius {self.robot.radius:.2f} m) "
+                               f"has no route in scene {scene.family!r}: {exc}; scenes it is "
+                               f"trained in: {', '.join(self.robot.training_scenes)}") from None
         if start is None:  # facing roughly along the path, as a driver starts out
             heading = _pose_along(path)[2]
             start = np.array([*path[0], wrap_angle(heading + rng.normal(0.0, 0.3))])
@@ -330,21 +336,27 @@ class NavigationEnv(MujocoEnv):
         self._pose_trunk()
 
 
+class NoRouteError(ConfigError, RuntimeError):
+    """A robot cannot drive in a scene: no free cell for its footprint, or no path from its
+    start to the goal. A ConfigError, so the CLI prints it as an error naming the robot and
+    the scene instead of a traceback."""
+
+
 def plan_route(costmap: occ.CostMap, rng, scene: Scene, *, start=None, goal=None) -> np.ndarray:
     """A smooth collision-free path ``[N, 2]`` (points every 0.1 m) for an episode.
 
     With ``start`` and ``goal`` given, the cheapest path between them. Otherwise the start is
     drawn among the free cells (near ``scene.start_near`` when set) and the goal among the
     cells reachable at a path length within ``scene.route_length`` (the farthest reachable
-    cell when none is that far).
+    cell when none is that far). Raises :class:`NoRouteError` when there is no such path.
     """
     free = np.argwhere(costmap.free)
     if len(free) == 0:
-        raise RuntimeError(f"{scene.family} seed {scene.seed}: no free cell for the robot")
+        raise NoRouteError(f"{scene.family} seed {scene.seed}: no free cell for the robot")
     if start is not None:
         s_cell = costmap.snap(start[:2])
         if s_cell is None:
-            raise RuntimeError(f"{scene.family} seed {scene.seed}: start {start[:2]} is not "
+            raise NoRouteError(f"{scene.family} seed {scene.seed}: start {start[:2]} is not "
                                "in free space")
     else:
         candidates = free
@@ -357,7 +369,7 @@ def plan_route(costmap: occ.CostMap, rng, scene: Scene, *, start=None, goal=None
     if goal is not None:
         g_cell = costmap.snap(goal)
         if g_cell is None or not np.isfinite(dist[g_cell]):
-            raise RuntimeError(f"{scene.family} seed {scene.seed}: goal {list(goal)} is not "
+            raise NoRouteError(f"{scene.family} seed {scene.seed}: goal {list(goal)} is not "
                                "reachable from the start")
     else:
         # the cost is metres weighted by the clearance penalty: where paths have room (where
