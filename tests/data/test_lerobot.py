@@ -10,7 +10,8 @@ import pytest
 from xembody.data.episode import DataError, EncodedFrames, Episode
 from xembody.data.formats import open_dataset
 from xembody.data.formats import video as V
-from xembody.data.formats.lerobot import LeRobotReader, write_lerobot_dataset
+from xembody.data.formats.lerobot import LeRobotReader
+from xembody.data.formats.lerobot_writer import write_lerobot_dataset
 from xembody.data.formats.video import VideoFrames
 
 HERE = Path(__file__).parents[1] / "fixtures" / "lerobot"
