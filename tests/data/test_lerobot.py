@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import pickle
 import shutil
@@ -10,7 +11,7 @@ import pytest
 from xembody.data.episode import DataError, EncodedFrames, Episode
 from xembody.data.formats import open_dataset
 from xembody.data.formats import video as V
-from xembody.data.formats.lerobot import LeRobotReader
+from xembody.data.formats.lerobot import EpisodeLocator, LeRobotReader
 from xembody.data.formats.lerobot_writer import write_lerobot_dataset
 from xembody.data.formats.video import VideoFrames
 
@@ -412,3 +413,15 @@ def test_an_action_column_of_strings_is_named(copy):
     with pytest.raises(DataError, match=r"key 'action': declared dtype float32 but the column "
                                         r"holds string values"):
         reader.read(reader.splits()["train"][0])
+
+
+def test_a_locator_back_from_the_index_cache_reads_the_same_episode(dataset):
+    # The index cache stores a locator as JSON lists; the reader takes it back by name.
+    _, reader, episodes = dataset
+    ref = reader.splits()["train"][1]
+    assert ref.locator.stop - ref.locator.start == ref.length
+    stored = dataclasses.replace(ref, locator=tuple(json.loads(json.dumps(list(ref.locator)))))
+    assert EpisodeLocator.of(stored.locator) == ref.locator
+    ep = reader.read(stored)
+    np.testing.assert_array_equal(ep.steps["action"], episodes[1].steps["action"])
+    assert reader.data_files() == LeRobotReader(reader.path).data_files()

@@ -30,7 +30,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -195,6 +195,41 @@ def _step_shape(arrow_type, feature: Mapping) -> tuple[int, ...]:
 # ---------------------------------------------------------------- reader
 
 
+class VideoSpan(NamedTuple):
+    """Where one camera's frames of an episode are: ``videos/<key>/chunk-<chunk>/file-<file>.mp4``
+    from ``from_timestamp`` seconds on."""
+
+    key: str
+    chunk: int
+    file: int
+    from_timestamp: float
+
+
+class EpisodeLocator(NamedTuple):
+    """A LeRobot :attr:`EpisodeRef.locator <xembody.data.episode.EpisodeRef.locator>`: the
+    episode's data file ``data/chunk-<chunk>/file-<file>.parquet``, its global row range
+    ``[start, stop)`` (the ``index`` column), its tasks and one :class:`VideoSpan` per video
+    camera. A plain tuple in this field order (as the index cache stores it) converts back
+    with :meth:`of`."""
+
+    episode_index: int
+    chunk: int
+    file: int
+    start: int
+    stop: int
+    tasks: tuple[str, ...]
+    videos: tuple[VideoSpan, ...]
+
+    @classmethod
+    def of(cls, locator: tuple | list) -> EpisodeLocator:
+        """``locator`` as an EpisodeLocator (nested lists, as JSON gives them back, accepted)."""
+        if isinstance(locator, cls):
+            return locator
+        ep, chunk, file, start, stop, tasks, videos = locator
+        return cls(ep, chunk, file, start, stop, tuple(tasks),
+                   tuple(VideoSpan(*v) for v in videos))
+
+
 def parse_split_ranges(splits: Mapping[str, Any], where: str) -> dict[str, range]:
     """``{"train": "0:40", "test": "40:50"}`` -> ``{"train": range(0, 40), ...}``; checks overlap."""
     out: dict[str, range] = {}
@@ -286,14 +321,14 @@ class LeRobotReader(DatasetReader):
         rows.sort(key=lambda r: r["episode_index"])
         return rows
 
-    def _locator(self, row: dict) -> tuple:
+    def _locator(self, row: dict) -> EpisodeLocator:
         where = f"{row['_file']}: episode {row['episode_index']}"
         videos = []
         for key in self.camera_keys("video"):
             try:
-                videos.append((key, int(row[f"videos/{key}/chunk_index"]),
-                               int(row[f"videos/{key}/file_index"]),
-                               float(row[f"videos/{key}/from_timestamp"])))
+                videos.append(VideoSpan(key, int(row[f"videos/{key}/chunk_index"]),
+                                        int(row[f"videos/{key}/file_index"]),
+                                        float(row[f"videos/{key}/from_timestamp"])))
             except (KeyError, TypeError) as exc:
                 raise DataError(f"{where}: missing video column for '{key}': {exc}") from None
         length = int(row["length"])
@@ -301,9 +336,9 @@ class LeRobotReader(DatasetReader):
         if stop - start != length:
             raise DataError(f"{where}: dataset_to_index - dataset_from_index = {stop - start} "
                             f"but length = {length}")
-        return (int(row["episode_index"]), int(row.get("data/chunk_index") or 0),
-                int(row.get("data/file_index") or 0), start, stop,
-                tuple(row.get("tasks") or ()), tuple(videos))
+        return EpisodeLocator(int(row["episode_index"]), chunk=int(row.get("data/chunk_index") or 0),
+                              file=int(row.get("data/file_index") or 0), start=start, stop=stop,
+                              tasks=tuple(row.get("tasks") or ()), videos=tuple(videos))
 
     def splits(self) -> dict[str, list[EpisodeRef]]:
         """Every split's episodes, from the episodes metadata only (no frame data is read)."""
@@ -320,14 +355,14 @@ class LeRobotReader(DatasetReader):
                     raise
                 self.skips.skip(str(exc))
                 continue
-            ep = locator[0]
+            ep = locator.episode_index
             split = next((n for n, r in ranges.items() if ep in r), None) if ranges else "train"
             if split is None:
                 outside.append(ep)
                 continue
             refs = out[split]
-            refs.append(EpisodeRef(split, len(refs), f"episode_{ep:06d}", locator[4] - locator[3],
-                                   locator))
+            refs.append(EpisodeRef(split, len(refs), f"episode_{ep:06d}",
+                                   locator.stop - locator.start, locator))
         if outside:
             log.warning("%s: episodes %s are in none of the splits %s; left out",
                         self.info_path, outside[:20], dict(self.info.get("splits") or {}))
@@ -344,8 +379,9 @@ class LeRobotReader(DatasetReader):
                                                           file_index=file)
 
     def read(self, ref: EpisodeRef) -> Episode:
-        ep, chunk, file, start, stop, tasks, videos = ref.locator
-        path = self.data_path(chunk, file)
+        loc = EpisodeLocator.of(ref.locator)
+        ep, start, stop = loc.episode_index, loc.start, loc.stop
+        path = self.data_path(loc.chunk, loc.file)
         episode_id = f"episode_{ep:06d}"
         where = f"{path}: episode {episode_id}"
         columns = [k for k, s in self.feature_specs.items() if s["dtype"] != "video"]
@@ -366,25 +402,26 @@ class LeRobotReader(DatasetReader):
                 images[key] = self._image_frames(table.column(key), f"{where} key '{key}'")
             else:
                 steps[key] = column_to_numpy(table.column(key), spec, f"{where} key '{key}'")
-        if videos:
+        if loc.videos:
             if "timestamp" not in steps:
                 raise DataError(f"{where}: key 'timestamp': needed to locate video frames")
             ts = steps["timestamp"].astype(np.float64).reshape(-1)
             self._check_timestamps(ts, steps.get("frame_index"), where)
-            for key, vchunk, vfile, from_ts in videos:
+            for video in loc.videos:
+                key = video.key
                 vfps = float(self.feature_specs[key].get("info", {}).get("video.fps", self.fps))
-                vpath = self.video_path(key, vchunk, vfile)
-                images[key] = VideoFrames(vpath, from_ts + ts,
+                vpath = self.video_path(key, video.chunk, video.file)
+                images[key] = VideoFrames(vpath, video.from_timestamp + ts,
                                           tolerance_s=VIDEO_TOLERANCE_PERIODS / vfps,
                                           where=f"{vpath} ({episode_id}) key '{key}'")
-        language = tasks[0] if tasks else None
+        language = loc.tasks[0] if loc.tasks else None
         return Episode(
             episode_id=episode_id,
             split=ref.split,
             length=stop - start,
             steps=steps,
             images=images,
-            metadata={"episode_index": ep, "tasks": list(tasks),
+            metadata={"episode_index": ep, "tasks": list(loc.tasks),
                       "robot_type": self.info.get("robot_type"), "fps": self.fps},
             source=str(path),
             language=language,
@@ -425,7 +462,8 @@ class LeRobotReader(DatasetReader):
         schema = None
         refs = [r for rs in self.splits().values() for r in rs]
         if refs:
-            schema = _parquet(self.data_path(refs[0].locator[1], refs[0].locator[2])).schema_arrow
+            first = EpisodeLocator.of(refs[0].locator)
+            schema = _parquet(self.data_path(first.chunk, first.file)).schema_arrow
         out = {}
         for key, spec in self.feature_specs.items():
             extra = {"names": spec.get("names")}
@@ -467,8 +505,8 @@ class LeRobotReader(DatasetReader):
         for extra in ("tasks.parquet", "stats.json"):
             if (self.path / "meta" / extra).is_file():
                 files.append(self.path / "meta" / extra)
-        locators = [r.locator for rs in self.splits().values() for r in rs]
-        files.extend(sorted({self.data_path(loc[1], loc[2]) for loc in locators}))
-        files.extend(sorted({self.video_path(key, c, f) for loc in locators
-                             for key, c, f, _ in loc[6]}))
+        locators = [EpisodeLocator.of(r.locator) for rs in self.splits().values() for r in rs]
+        files.extend(sorted({self.data_path(loc.chunk, loc.file) for loc in locators}))
+        files.extend(sorted({self.video_path(v.key, v.chunk, v.file) for loc in locators
+                             for v in loc.videos}))
         return files
