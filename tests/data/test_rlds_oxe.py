@@ -15,7 +15,8 @@ import pytest
 from xembody.cli.main import main
 from xembody.data.alignment import AlignedActions
 from xembody.data.episode import DataError
-from xembody.data.formats.rlds import RldsReader, decode_tfds_image
+from xembody.data.formats.rlds import RldsReader
+from xembody.data.formats.tfds_features import decode_tfds_image
 from xembody.data.index import DatasetIndex
 from xembody.data.registry import get_spec
 from xembody.data.registry.spec import DatasetSpec, parse_signed_axes

@@ -71,7 +71,14 @@ import numpy as np
 from xembody.atomic import remove_abandoned
 from xembody.config import ConfigError
 from xembody.data.episode import DataError
-from xembody.data.formats.rlds import (
+from xembody.data.formats.tf_example import (
+    BYTES_LIST,
+    FLOAT_LIST,
+    INT64_LIST,
+    Feature,
+    serialize_example,
+)
+from xembody.data.formats.tfds_features import (
     DEFAULT_FILEPATH_TEMPLATE,
     FEATURES_FILE,
     INFO_FILE,
@@ -79,13 +86,6 @@ from xembody.data.formats.rlds import (
     FeatureLeaf,
     parse_features_json,
     shard_file_names,
-)
-from xembody.data.formats.tf_example import (
-    BYTES_LIST,
-    FLOAT_LIST,
-    INT64_LIST,
-    Feature,
-    serialize_example,
 )
 from xembody.data.formats.tfrecord import TFRecordWriter
 
