@@ -121,7 +121,8 @@ class PolicyModel(nn.Module):
 
     def forward(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator | None = None,
                 noise: torch.Tensor | None = None, timesteps: torch.Tensor | None = None,
-                reduction: Literal["mean", "sum"] = "mean") -> dict[str, torch.Tensor]:
+                reduction: Literal["mean", "sum"] = "mean",
+                checked: bool = False) -> dict[str, torch.Tensor]:
         """Training losses for a batch (module docstring), as 0-d tensors.
 
         The action loss is the diffusion noise MSE or the discrete cross-entropy per action
@@ -133,14 +134,17 @@ class PolicyModel(nn.Module):
         with the action loss (named ``diffusion_loss`` or ``discrete_loss`` after the head)
         averaged over the counted entries and ``distance_loss`` over the counted samples (0
         when none counts). ``reduction="sum"``: ``action_sum``, ``action_count``,
-        ``distance_sum``, ``distance_count``, for a caller that normalizes by counts gathered
-        over micro-batches and ranks.
+        ``distance_sum``, ``distance_count`` (:meth:`loss_counts`), for a caller that
+        normalizes by counts gathered over micro-batches and ranks.
 
         ``noise`` / ``timesteps`` fix the diffusion draws (see :meth:`DiffusionHead.loss`);
         otherwise they come from ``generator`` or the global RNG. The discrete head ignores
-        them.
+        them. ``checked=True`` skips :meth:`check_targets` (ValueError for bad targets) for a
+        caller that already ran it on this batch, e.g. on its CPU copy, so that the check costs
+        no device sync.
         """
-        self.check_targets(batch)
+        if not checked:
+            self.check_targets(batch)
         goal_mask = self._effective_goal_mask(batch)
         z = self.encode(batch["obs"], batch.get("goal"), goal_mask)
         actions = pad_like_the_data(batch["actions"].to(z.dtype), batch["action_pad"])
@@ -148,9 +152,10 @@ class PolicyModel(nn.Module):
             per_entry = self.action_head.loss(z, actions, noise, timesteps, generator)
         else:
             per_entry = self.action_head.loss(z, actions)
-        action_sum, action_count = masked_sum(per_entry, ~batch["action_pad"])
+        action_sum, _ = masked_sum(per_entry, ~batch["action_pad"])
         err = self.distance_head.loss(z, batch["distance"])
-        distance_sum, distance_count = masked_sum(err, ~goal_mask)
+        distance_sum, _ = masked_sum(err, ~goal_mask)
+        action_count, distance_count = self.loss_counts(batch)
         if reduction == "sum":
             return {"action_sum": action_sum, "action_count": action_count,
                     "distance_sum": distance_sum, "distance_count": distance_count}
@@ -161,6 +166,15 @@ class PolicyModel(nn.Module):
             f"{self.config.head}_loss": action_loss,
             "distance_loss": distance_loss,
         }
+
+    def loss_counts(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """What the two losses average over, as float32 0-d tensors on the batch's device: the
+        action entries of unpadded steps (unpadded steps x 7) and the samples whose goal the
+        model sees (none without goal conditioning). Needs ``action_pad`` (and ``goal_mask``
+        with goal conditioning); on a CPU batch it costs no device sync."""
+        pad = batch["action_pad"]
+        actions = (~pad).sum(dtype=torch.float32) * ACTION_DIM
+        return actions, (~self._effective_goal_mask(batch)).sum(dtype=torch.float32)
 
     def _effective_goal_mask(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
         obs = batch["obs"]
