@@ -9,7 +9,8 @@ from xembody.cli.main import main
 from xembody.config import ConfigError
 from xembody.train import checkpoint as ckpt
 from xembody.train.config import TrainConfig
-from xembody.train.loop import config_changes, train
+from xembody.train.loop import train
+from xembody.train.resume import config_changes
 
 TINY = Path(__file__).resolve().parents[2] / "configs/train/fixtures_tiny.yaml"
 

@@ -1,16 +1,11 @@
 """The training loop: one process, or many under ``torchrun`` (DDP; gloo on CPU, NCCL on GPU).
 
-Design points (docs/design-notes.md lists what the authors' release got wrong):
-
-- the LR schedule (linear warmup, cosine) is stepped exactly once per optimizer step;
-- the loss of a step is normalized by GLOBAL counts (valid action entries, visible goals) over
-  every rank and micro-batch, and the diffusion noise of a sample is drawn from that sample's
-  position in the data stream. So a step's gradient does not depend on how the global batch is
-  split over ranks and micro-batches: 2 DDP ranks give the same weights as 1 process;
-- every random choice derives from (seed, step) or (seed, sample index), and the data stream is
-  indexed, so ``--resume`` continues a killed run at the same step with the same data order and
-  reproduces the uninterrupted run;
-- EMA weights are kept, validated and saved; validation uses held-out EPISODES only.
+:func:`train` builds the model, its EMA, the optimizer and the LR schedule (:class:`Learner`),
+resumes them from a checkpoint if asked, and runs :func:`optimizer_step` once per step on the
+micro-batches the indexed loader delivers, logging, validating and saving on schedule. What
+the loop guarantees (one schedule step per optimizer step, the loss normalized by global
+counts, exact resume, EMA validation on held-out episodes) is in docs/training.md; the defects
+of the authors' release it avoids are in docs/design-notes.md.
 """
 
 from __future__ import annotations
@@ -18,9 +13,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import os
-import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,55 +26,17 @@ from torch.optim.swa_utils import AveragedModel
 from xembody.config import ConfigError, to_dict
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture, MixtureConfig
-from xembody.data.registry.spec import DOMAINS
+from xembody.models.config import ModelConfig
 from xembody.models.policy_model import PolicyModel
 from xembody.train import checkpoint as ckpt
 from xembody.train.config import TrainConfig
+from xembody.train.resume import clean_stale_temp_dirs, resume_from, train_state
+from xembody.train.runtime import Runtime, all_reduce, setup_runtime, to_device
+from xembody.train.validation import validate
 
 log = logging.getLogger(__name__)
 
 NOISE_STREAM = 0x5EED
-
-
-@dataclass
-class Runtime:
-    """Where this process runs: rank, world size, device, autocast dtype."""
-
-    rank: int
-    world_size: int
-    local_rank: int
-    device: torch.device
-    amp_dtype: torch.dtype | None
-
-    @property
-    def is_main(self) -> bool:
-        return self.rank == 0
-
-
-def setup_runtime(config: TrainConfig) -> Runtime:
-    """Read torchrun's environment (RANK, WORLD_SIZE, LOCAL_RANK), pick the device, init DDP."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
-    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    if config.device == "auto":
-        device = torch.device(f"cuda:{local_rank}" if torch.cuda.is_available() else "cpu")
-    else:
-        device = torch.device(config.device)
-        if device.type == "cuda" and not torch.cuda.is_available():
-            raise ConfigError(f"device: '{config.device}' but CUDA is not available")
-        if device.type == "cuda" and device.index is None:
-            device = torch.device(f"cuda:{local_rank}")
-    if device.type == "cuda":
-        torch.cuda.set_device(device)
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    precision = config.precision
-    if precision == "auto":
-        precision = "bf16" if device.type == "cuda" else "fp32"
-    amp = torch.bfloat16 if precision == "bf16" else None
-    if config.threads:
-        torch.set_num_threads(config.threads)
-    return Runtime(rank, world, local_rank, device, amp)
 
 
 def lr_factor(step: int, warmup: int, total: int, min_ratio: float) -> float:
@@ -131,113 +87,130 @@ def ema_with_warmup(decay: float):
     return update
 
 
-def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
-    non_blocking = device.type == "cuda"
-    return {k: v.to(device, non_blocking=non_blocking) for k, v in batch.items()}
+@dataclass
+class Learner:
+    """What one optimizer step updates: the model's weights (``model``, unwrapped), their EMA,
+    the optimizer and the LR schedule; ``wrapped`` is ``model`` or its DDP wrapper (for
+    ``no_sync``), ``forward`` the (DDP-wrapped, maybe compiled) training forward."""
+
+    model: PolicyModel
+    ema: AveragedModel
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LambdaLR
+    wrapped: torch.nn.Module | None = None
+    forward: _Forward | None = None
+
+    @classmethod
+    def create(cls, config: TrainConfig, model_config: ModelConfig, runtime: Runtime) -> Learner:
+        """A fresh model (initialized from ``config.seed``, the same on every rank), its EMA,
+        AdamW (fused on GPU) and the warmup-cosine schedule; not yet wrapped (:meth:`wrap`)."""
+        torch.manual_seed(config.seed)  # initialization: identical on every rank
+        model = PolicyModel(model_config).to(runtime.device)
+        if runtime.device.type == "cuda" and config.channels_last:
+            model = model.to(memory_format=torch.channels_last)
+        ema = AveragedModel(model, multi_avg_fn=ema_with_warmup(config.optim.ema_decay),
+                            use_buffers=True)
+        optim = config.optim
+        optimizer = torch.optim.AdamW(model.parameters(), lr=optim.lr, betas=optim.betas,
+                                      weight_decay=optim.weight_decay,
+                                      fused=runtime.device.type == "cuda")
+        scheduler = torch.optim.lr_scheduler.LambdaLR(
+            optimizer, lambda s: lr_factor(s, optim.warmup_steps, config.steps, optim.min_lr_ratio))
+        return cls(model, ema, optimizer, scheduler)
+
+    def wrap(self, config: TrainConfig, runtime: Runtime) -> None:
+        """Wrap the model in DDP (several ranks) and ``torch.compile`` (``config.compile``);
+        after any resume, so that every rank starts from the loaded weights."""
+        self.wrapped = self.model
+        if runtime.world_size > 1:
+            self.wrapped = torch.nn.parallel.DistributedDataParallel(
+                self.model,
+                device_ids=[runtime.device.index] if runtime.device.type == "cuda" else None)
+        self.forward = _compiled(self.wrapped, config)
 
 
-def _all_reduce(values: list[float], runtime: Runtime) -> list[float]:
-    if runtime.world_size == 1:
-        return values
-    t = torch.tensor(values, dtype=torch.float64,
-                     device=runtime.device if runtime.device.type == "cuda" else "cpu")
-    dist.all_reduce(t)
-    return t.tolist()
+@dataclass
+class StepMetrics:
+    """What :func:`optimizer_step` returns for logging: the step's action and distance losses
+    (each normalized by its global count, summed over ranks), the total loss, the gradient norm
+    before clipping, and the learning rate the schedule gives the NEXT step."""
+
+    action_loss: float
+    distance_loss: float
+    loss: float
+    grad_norm: float
+    lr: float
 
 
-@torch.no_grad()
-def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runtime: Runtime,
-             batch_size: int) -> dict[str, float]:
-    """Action MSE (normalized units, unpadded entries) and distance MAE (steps) on held-out
-    episodes, with the goal shown and with it hidden. The same samples every time.
+def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]], step: int,
+                   config: TrainConfig, model_config: ModelConfig,
+                   runtime: Runtime) -> StepMetrics:
+    """One optimizer step on this rank's share of the global batch: forward and backward of
+    each micro-batch, gradient clipping, the AdamW step, the LR schedule's step, the EMA update.
 
-    Keys ``action_mse_goal``, ``action_mse_no_goal``, ``distance_mae_goal``,
-    ``distance_mae_no_goal`` cover every sample; the same four prefixed by a domain
-    (``manipulation/action_mse_goal`` ...) cover that domain's samples, so one can see in
-    which domain the policy uses the goal (shown < hidden) and in which it ignores it. These
-    samples never take place goals. Where held-out runs pass the same places
-    (:mod:`xembody.data.places`), ``distance_mae_place`` and ``navigation/distance_mae_place``
-    are the distance MAE, goal shown, with the goal image taken from ANOTHER held-out run at
-    the place (what a map is to the run navigating by it), over ``val_samples`` more samples.
+    ``micro_batches``: the loader's CPU batches of this step (the batch contract of
+    :mod:`xembody.models.policy_model`, plus ``sample_index`` int64 [B], each sample's position
+    in the data stream, which seeds its diffusion noise). Their targets are checked on the CPU
+    (ValueError, as :meth:`PolicyModel.check_targets`), so the check costs no device sync. A
+    micro-batch's loss is its summed action and distance errors divided by the GLOBAL counts
+    (:meth:`PolicyModel.loss_counts` over every micro-batch and rank), so the gradient does not
+    depend on how the batch is split. Raises FloatingPointError (naming ``step``) for a
+    non-finite gradient norm, before the weights change.
     """
-    model.eval()
-    own = mixture.with_sampling(navigation_place_goal_prob=0.0)
-    loader, _ = make_loader(own, batch_size, seed=config.seed, split="val",
-                            num_samples=config.val_samples, num_workers=0)
-    sums: dict[str, float] = {}
-
-    def add(key: str, value: torch.Tensor) -> None:
-        sums[key] = sums.get(key, 0.0) + float(value)
-
-    generator = torch.Generator(device=runtime.device).manual_seed(config.seed)
-    for batch in loader:
-        batch = _to_device(batch, runtime.device)
-        valid = ~batch["action_pad"]
-        groups = _domain_rows(batch.get("domain_id"), valid)
-        for name, hidden in (("goal", False), ("no_goal", True)):
-            mask = torch.full_like(batch["goal_mask"], hidden)
-            with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
-                                enabled=runtime.amp_dtype is not None):
-                z = model.encode(batch["obs"], batch["goal"], mask)
-                actions = model.sample_actions(z, 1, generator=generator)[:, 0].float()
-                distance = model.predict_distance(z).float()
-            err = ((actions - batch["actions"]) ** 2).mean(-1)
-            dist_err = (distance - batch["distance"]).abs()
-            for prefix, rows in groups:
-                add(f"{prefix}action_mse_{name}", err[valid & rows[:, None]].sum())
-                add(f"{prefix}distance_mae_{name}", dist_err[rows].sum())
-        for prefix, rows in groups:
-            add(f"{prefix}steps", (valid & rows[:, None]).sum())
-            add(f"{prefix}samples", rows.sum())
-    out = {}
-    for prefix in dict.fromkeys(k.rpartition("/")[0] for k in sums):
-        prefix = f"{prefix}/" if prefix else ""
-        for name in ("goal", "no_goal"):
-            out[f"{prefix}action_mse_{name}"] = (sums[f"{prefix}action_mse_{name}"]
-                                                 / max(1.0, sums[f"{prefix}steps"]))
-            out[f"{prefix}distance_mae_{name}"] = (sums[f"{prefix}distance_mae_{name}"]
-                                                   / max(1.0, sums[f"{prefix}samples"]))
-    if mixture.has_place_goals("val"):
-        out.update(_place_distance_error(model, mixture, config, runtime, batch_size))
-    model.train()
-    return out
-
-
-def _domain_rows(domain_id: torch.Tensor | None,
-                 like: torch.Tensor) -> list[tuple[str, torch.Tensor]]:
-    """The groups validation reports over a batch of ``len(like)`` rows: ``("", every row)``
-    and, per domain present in ``domain_id`` (when given), ``("<domain>/", its rows)``."""
-    groups = [("", torch.ones(len(like), dtype=torch.bool, device=like.device))]
-    if domain_id is not None:
-        groups += [(f"{domain}/", domain_id == i) for i, domain in enumerate(DOMAINS)
-                   if bool((domain_id == i).any())]
-    return groups
+    model = learner.model
+    world, accum = runtime.world_size, len(micro_batches)
+    torch.manual_seed(config.seed * 1_000_003 + step * world + runtime.rank)  # dropout etc.
+    # 1. check the targets and count what the losses average over, on the CPU, then over ranks
+    counts = [0.0, 0.0]
+    for batch in micro_batches:
+        model.check_targets(batch)
+        counts = [c + float(n) for c, n in zip(counts, model.loss_counts(batch))]
+    action_count, distance_count = all_reduce(counts, runtime)
+    # 2. forward and backward of each micro-batch; DDP all-reduces the gradients on the last
+    sums = torch.zeros(2, dtype=torch.float64, device=runtime.device)  # the step's two losses
+    for j, batch in enumerate(micro_batches):
+        batch = to_device(batch, runtime.device)
+        noise, timesteps = sample_noise(batch.pop("sample_index"), config.seed, model_config.chunk,
+                                        7, model_config.diffusion_iters, model_config.noise_draws,
+                                        runtime.device)
+        last = world == 1 or j == accum - 1
+        sync = contextlib.nullcontext() if last else learner.wrapped.no_sync()
+        with sync, torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
+                                  enabled=runtime.amp_dtype is not None):
+            terms = learner.forward.step(batch, noise=noise, timesteps=timesteps,
+                                         reduction="sum", checked=True)
+            action = terms["action_sum"] / max(1.0, action_count)
+            distance = terms["distance_sum"] / max(1.0, distance_count)
+            # DDP averages gradients over ranks; the global normalization wants their sum
+            loss = (action + model_config.distance_weight * distance) * world
+            loss.backward()
+        sums += torch.stack([action.detach(), distance.detach()]).double() * world
+    # 3. the gradient norm, clipped; one device sync reads it with the losses
+    grad_norm = _clip_gradients(model, config.optim.grad_clip)
+    action_part, distance_part, norm = torch.cat([sums, grad_norm.double().view(1)]).tolist()
+    if not math.isfinite(norm):
+        raise FloatingPointError(f"step {step}: gradient norm is {norm}; stopping "
+                                 "(check the data for extreme values or lower optim.lr)")
+    # 4. the update: weights, LR schedule, EMA
+    learner.optimizer.step()
+    learner.optimizer.zero_grad(set_to_none=True)
+    learner.scheduler.step()
+    learner.ema.update_parameters(model)
+    # 5. the losses of the whole global batch, for the logs
+    action_part, distance_part = (v / world for v in all_reduce([action_part, distance_part],
+                                                                runtime))
+    return StepMetrics(action_part, distance_part,
+                       action_part + model_config.distance_weight * distance_part, norm,
+                       learner.scheduler.get_last_lr()[0])
 
 
-def _place_distance_error(model, mixture: Mixture, config: TrainConfig, runtime: Runtime,
-                          batch_size: int) -> dict[str, float]:
-    """Distance MAE (steps) on held-out samples whose goal is another held-out run's frame at
-    the place (:func:`validate`); every such sample is a navigation one."""
-    place = mixture.with_sampling(navigation_place_goal_prob=1.0, navigation_far_goal_prob=0.0,
-                                  goal_mask_prob=0.0)
-    loader, _ = make_loader(place, batch_size, seed=config.seed, split="val",
-                            num_samples=config.val_samples, num_workers=0)
-    sums: dict[str, list[float]] = {}  # key prefix -> [error sum, samples]
-    for batch in loader:
-        batch = _to_device(batch, runtime.device)
-        rows = batch["place_goal"]
-        if not bool(rows.any()):
-            continue
-        with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
-                            enabled=runtime.amp_dtype is not None):
-            z = model.encode(batch["obs"][rows], batch["goal"][rows], batch["goal_mask"][rows])
-            distance = model.predict_distance(z).float()
-        err = (distance - batch["distance"][rows]).abs()
-        for prefix, keep in _domain_rows(batch["domain_id"][rows], err):
-            acc = sums.setdefault(prefix, [0.0, 0])
-            acc[0] += float(err[keep].sum())
-            acc[1] += int(keep.sum())
-    return {f"{prefix}distance_mae_place": total / count for prefix, (total, count) in sums.items()}
+def _clip_gradients(model: torch.nn.Module, max_norm: float) -> torch.Tensor:
+    """The total gradient norm (0-d, on the gradients' device), after clipping the gradients
+    to ``max_norm`` when it is > 0."""
+    if max_norm > 0:
+        return torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm)
+    return torch.linalg.vector_norm(torch.stack(
+        [p.grad.norm() for p in model.parameters() if p.grad is not None]))
 
 
 class Logger:
@@ -339,105 +312,43 @@ def prepare_frame_cache(mixture: Mixture, config: TrainConfig, runtime: Runtime,
     return use
 
 
-def _train_state(optimizer, scheduler, step: int, position: int) -> dict[str, Any]:
-    return {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-            "step": step, "sampler_position": position}
-
-
-# What a resumed run must share with the run it continues: the data stream, the optimization
-# and its schedule (the model config is checked apart, against the weights).
-RESUME_FIELDS = ("seed", "batch_size", "micro_batch_size", "steps", "optim", "data.mixture",
-                 "data.sampling", "preset", "precision")
-
-
-def config_changes(saved: dict[str, Any], current: dict[str, Any],
-                   fields: tuple[str, ...] = RESUME_FIELDS) -> list[str]:
-    """``"optim.lr: 0.0003 -> 0.001"`` for every leaf under ``fields`` (dotted paths into the
-    two training-config dicts) that differs; [] when they agree."""
-    def leaves(value, prefix):
-        if isinstance(value, dict):
-            for k in sorted(value):
-                yield from leaves(value[k], f"{prefix}.{k}")
-        else:
-            yield prefix, value
-
-    def at(tree, path):
-        for part in path.split("."):
-            tree = tree.get(part) if isinstance(tree, dict) else None
-        return tree
-
-    out = []
-    for name in fields:
-        old, new = dict(leaves(at(saved, name), name)), dict(leaves(at(current, name), name))
-        for key in sorted(set(old) | set(new)):
-            if old.get(key) != new.get(key):
-                out.append(f"{key}: {old.get(key)!r} -> {new.get(key)!r}")
-    return out
-
-
-def clean_stale_temp_dirs(ckpt_root: Path) -> int:
-    """Remove the ``.step_*.tmp`` folders that checkpoint writes killed mid-way left behind
-    (a new run owns its folder: nothing else writes there); returns how many."""
-    stale = [p for p in ckpt_root.glob(".step_*.tmp") if p.is_dir()] if ckpt_root.is_dir() else []
-    for path in stale:
-        shutil.rmtree(path, ignore_errors=True)
-    return len(stale)
-
-
 def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, allow_config_change: bool = False) -> dict[str, Any]:
-    """Run (or resume) training as configured; returns the final metrics and checkpoint path.
+    """Run (or resume) training as configured; returns ``{"step", "metrics", "checkpoint"}``:
+    the step reached, the last logged metrics (``train/...``, ``val/...``, ``perf/...``) and the
+    last checkpoint's path (None on ranks other than 0).
 
     ``stop_after`` ends this invocation after that many optimizer steps (saving a checkpoint),
     as a time-boxed job or a killed run would; ``resume=True`` later continues it. A resumed
-    run whose config differs from the checkpoint's in :data:`RESUME_FIELDS` raises
-    ConfigError unless ``allow_config_change``, which records the changes in every later
-    checkpoint's config (``resumed_with_changes``).
+    run whose config differs from the checkpoint's in
+    :data:`~xembody.train.resume.RESUME_FIELDS` raises ConfigError unless
+    ``allow_config_change``, which records the changes in every later checkpoint's config
+    (``resumed_with_changes``). ConfigError also for a ``batch_size`` that is not a multiple
+    of ``micro_batch_size`` x ranks; FloatingPointError for a non-finite gradient norm.
     """
     runtime = setup_runtime(config)
     out = Path(config.out_dir)
     ckpt_root = out / "checkpoints"
-    model_config = config.model_config()
-    sampling = config.sampling_config()
+    model_config, sampling = config.model_config(), config.sampling_config()
     mixture = Mixture(MixtureConfig.from_file(config.mixture_path()), sampling,
                       skip_bad=config.data.skip_bad)
+    micro, accum = _micro_batching(config, runtime.world_size)
 
-    world = runtime.world_size
-    micro = config.micro_batch_size or config.batch_size // world
-    if micro < 1 or config.batch_size % (micro * world):
-        raise ConfigError(f"batch_size: {config.batch_size} is not a multiple of micro_batch_size "
-                          f"({micro}) x ranks ({world})")
-    accum = config.batch_size // (micro * world)
-
-    torch.manual_seed(config.seed)  # initialization: identical on every rank
-    model = PolicyModel(model_config).to(runtime.device)
-    if runtime.device.type == "cuda" and config.channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    ema = AveragedModel(model, multi_avg_fn=ema_with_warmup(config.optim.ema_decay),
-                        use_buffers=True)
-    fused = runtime.device.type == "cuda"
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.optim.lr, betas=config.optim.betas,
-                                  weight_decay=config.optim.weight_decay, fused=fused)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda s: lr_factor(s, config.optim.warmup_steps, config.steps,
-                                       config.optim.min_lr_ratio))
+    # the model, EMA, optimizer and schedule: fresh, or where the checkpoint left them
+    learner = Learner.create(config, model_config, runtime)
     step, position, changes = 0, 0, []
-    if runtime.is_main:
-        removed = clean_stale_temp_dirs(ckpt_root)
-        if removed:
-            log.info("removed %d unfinished checkpoint folder(s) of a killed run in %s",
-                     removed, ckpt_root)
+    if runtime.is_main and (removed := clean_stale_temp_dirs(ckpt_root)):
+        log.info("removed %d unfinished checkpoint folder(s) of a killed run in %s",
+                 removed, ckpt_root)
     if resume:
-        step, position, changes = _resume(ckpt_root, model, ema, optimizer, scheduler, config,
-                                          model_config, allow_config_change)
+        step, position, changes = resume_from(ckpt_root, learner.model, learner.ema,
+                                              learner.optimizer, learner.scheduler, config,
+                                              model_config, allow_config_change)
         if runtime.is_main:
             log.info("resumed from %s at step %d", ckpt_root / "last", step)
-    train_model: torch.nn.Module = model
-    if world > 1:
-        train_model = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[runtime.device.index] if runtime.device.type == "cuda" else None)
-    forward = _compiled(train_model, config)
+    learner.wrap(config, runtime)
 
+    # the data stream, from the sampler position the run has reached
     cached = prepare_frame_cache(mixture, config, runtime, progress=progress)
     workers = config.data.num_workers
     if workers == "auto":
@@ -445,14 +356,97 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
     if runtime.is_main:
         log.info("data: %s, %d loader worker(s) per rank",
                  "frame cache" if cached else "decoding frames from the files", workers)
-    loader, _ = make_loader(mixture, micro, seed=config.seed, rank=runtime.rank, world_size=world,
-                            start=position, num_workers=workers,
+    loader, _ = make_loader(mixture, micro, seed=config.seed, rank=runtime.rank,
+                            world_size=runtime.world_size, start=position, num_workers=workers,
                             prefetch_factor=config.data.prefetch_factor,
                             pin_memory=runtime.device.type == "cuda")
     batches = iter(loader)
     logger = Logger(out, runtime, config)
+    save = _checkpoint_writer(ckpt_root, learner, mixture, config, model_config, changes, runtime)
+
+    bar = None
+    if progress and runtime.is_main:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.steps, initial=step, desc="train", unit="step", dynamic_ncols=True)
+    metrics: dict[str, float] = {}
+    last_path = None
+    window = _Window()
+    learner.model.train()
+    stop_at = config.steps if stop_after is None else min(config.steps, step + stop_after)
+    while step < stop_at:
+        # 1. this step's micro-batches, the wait for them timed
+        t0 = time.perf_counter()
+        with torch.profiler.record_function("train.wait_for_data"):
+            micro_batches = [next(batches) for _ in range(accum)]
+        window.wait += time.perf_counter() - t0
+        # 2. one optimizer step
+        result = optimizer_step(learner, micro_batches, step, config, model_config, runtime)
+        step += 1
+        position += accum * micro
+        window.samples += accum * micro * runtime.world_size
+        # 3. progress, logs, validation and checkpoints, each on its schedule
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{result.loss:.4f}")
+        if step % config.log_every == 0 or step == config.steps:
+            metrics = {**_train_metrics(result, model_config.head), **window.rates()}
+            logger.log(metrics, step)
+            window = _Window()
+        if config.val_every and step % config.val_every == 0 or step == config.steps:
+            if runtime.is_main and any(ix.entries["val"] for ix in mixture.indexes):
+                val = {f"val/{k}": v for k, v in
+                       validate(learner.ema.module, mixture, config, runtime, micro).items()}
+                logger.log(val, step)
+                metrics.update(val)
+            if runtime.world_size > 1:
+                dist.barrier()
+        if config.ckpt_every and step % config.ckpt_every == 0 or step in (config.steps, stop_at):
+            last_path = save(step, position)
+    if bar is not None:
+        bar.close()
+    logger.close()
+    if runtime.world_size > 1:
+        dist.barrier()
+    return {"step": step, "metrics": metrics, "checkpoint": str(last_path) if last_path else None}
+
+
+def _micro_batching(config: TrainConfig, world: int) -> tuple[int, int]:
+    """``(micro-batch size, micro-batches per step)`` of each rank; ConfigError when
+    ``batch_size`` is not a multiple of the micro-batch size x ranks."""
+    micro = config.micro_batch_size or config.batch_size // world
+    if micro < 1 or config.batch_size % (micro * world):
+        raise ConfigError(f"batch_size: {config.batch_size} is not a multiple of micro_batch_size "
+                          f"({micro}) x ranks ({world})")
+    return micro, config.batch_size // (micro * world)
+
+
+def _train_metrics(result: StepMetrics, head: str) -> dict[str, float]:
+    """The ``train/...`` figures of one step, as TensorBoard shows them."""
+    return {"train/loss": result.loss, f"train/{head}_loss": result.action_loss,
+            "train/distance_loss": result.distance_loss, "train/lr": result.lr,
+            "train/grad_norm": result.grad_norm}
+
+
+class _Window:
+    """Throughput since the last log: samples trained and seconds spent waiting for data."""
+
+    def __init__(self):
+        self.t0, self.wait, self.samples = time.perf_counter(), 0.0, 0
+
+    def rates(self) -> dict[str, float]:
+        elapsed = max(time.perf_counter() - self.t0, 1e-9)
+        return {"perf/samples_per_s": self.samples / elapsed,
+                "perf/data_wait_fraction": self.wait / elapsed}
+
+
+def _checkpoint_writer(root: Path, learner: Learner, mixture: Mixture, config: TrainConfig,
+                       model_config: ModelConfig, changes: list, runtime: Runtime
+                       ) -> Callable[[int, int], Path | None]:
+    """``save(step, position)``: rank 0 writes a checkpoint (weights, EMA, configs,
+    normalization, train state) and returns its path; every rank waits for it."""
     normalization = {"datasets": mixture.names, **mixture.normalization(),
-                     "sampling": to_dict(sampling)}
+                     "sampling": to_dict(mixture.sampling)}
     saved_config = {"train": to_dict(config), "model": to_dict(model_config),
                     "preset": config.preset}
     if changes:
@@ -462,131 +456,13 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
         path = None
         if runtime.is_main:
             path = ckpt.save_checkpoint(
-                ckpt_root, at_step, config=saved_config, model_state=model.state_dict(),
-                ema_state=ema.module.state_dict(), normalization=normalization,
-                train_state=_train_state(optimizer, scheduler, at_step, at_position),
+                root, at_step, config=saved_config, model_state=learner.model.state_dict(),
+                ema_state=learner.ema.module.state_dict(), normalization=normalization,
+                train_state=train_state(learner.optimizer, learner.scheduler, at_step,
+                                        at_position),
                 keep=config.keep_checkpoints)
-        if world > 1:
+        if runtime.world_size > 1:
             dist.barrier()
         return path
 
-    bar = None
-    if progress and runtime.is_main:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.steps, initial=step, desc="train", unit="step", dynamic_ncols=True)
-    metrics: dict[str, float] = {}
-    last_path = None
-    window_t0, window_wait, window_samples = time.perf_counter(), 0.0, 0
-    model.train()
-    stop_at = config.steps if stop_after is None else min(config.steps, step + stop_after)
-    while step < stop_at:
-        torch.manual_seed(config.seed * 1_000_003 + step * world + runtime.rank)  # dropout etc.
-        t0 = time.perf_counter()
-        with torch.profiler.record_function("train.wait_for_data"):
-            micro_batches = [next(batches) for _ in range(accum)]
-        window_wait += time.perf_counter() - t0
-        valid_entries = sum(float((~b["action_pad"]).sum()) * 7 for b in micro_batches)
-        visible = sum(float((~b["goal_mask"]).sum()) if model_config.goal_conditioned else 0.0
-                      for b in micro_batches)
-        valid_entries, visible = _all_reduce([valid_entries, visible], runtime)
-        parts = {"action": 0.0, "distance": 0.0}
-        for j, batch in enumerate(micro_batches):
-            batch = _to_device(batch, runtime.device)
-            noise, timesteps = sample_noise(batch.pop("sample_index"), config.seed, model_config.chunk,
-                                            7, model_config.diffusion_iters, model_config.noise_draws,
-                                            runtime.device)
-            sync = contextlib.nullcontext() if (world == 1 or j == accum - 1) else train_model.no_sync()
-            with sync, torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
-                                      enabled=runtime.amp_dtype is not None):
-                terms = forward.step(batch, noise=noise, timesteps=timesteps, reduction="sum")
-                action = terms["action_sum"] / max(1.0, valid_entries)
-                distance = terms["distance_sum"] / max(1.0, visible)
-                # DDP averages gradients over ranks; the global normalization wants their sum
-                loss = (action + model_config.distance_weight * distance) * world
-                loss.backward()
-            parts["action"] += float(action.detach()) * world
-            parts["distance"] += float(distance.detach()) * world
-        if config.optim.grad_clip > 0:
-            grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), config.optim.grad_clip))
-        else:
-            grad_norm = float(torch.linalg.vector_norm(torch.stack(
-                [p.grad.norm() for p in model.parameters() if p.grad is not None])))
-        if not math.isfinite(grad_norm):
-            raise FloatingPointError(f"step {step}: gradient norm is {grad_norm}; stopping "
-                                     "(check the data for extreme values or lower optim.lr)")
-        optimizer.step()
-        optimizer.zero_grad(set_to_none=True)
-        scheduler.step()
-        ema.update_parameters(model)
-        step += 1
-        position += accum * micro
-        window_samples += accum * micro * world
-        action_part, distance_part = _all_reduce([parts["action"], parts["distance"]], runtime)
-        action_part /= world
-        distance_part /= world
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(loss=f"{action_part + model_config.distance_weight * distance_part:.4f}")
-        if step % config.log_every == 0 or step == config.steps:
-            elapsed = time.perf_counter() - window_t0
-            metrics = {
-                "train/loss": action_part + model_config.distance_weight * distance_part,
-                f"train/{model_config.head}_loss": action_part,
-                "train/distance_loss": distance_part,
-                "train/lr": scheduler.get_last_lr()[0],
-                "train/grad_norm": grad_norm,
-                "perf/samples_per_s": window_samples / max(elapsed, 1e-9),
-                "perf/data_wait_fraction": window_wait / max(elapsed, 1e-9),
-            }
-            logger.log(metrics, step)
-            window_t0, window_wait, window_samples = time.perf_counter(), 0.0, 0
-        if config.val_every and step % config.val_every == 0 or step == config.steps:
-            if runtime.is_main and any(ix.entries["val"] for ix in mixture.indexes):
-                val = validate(ema.module, mixture, config, runtime, micro)
-                logger.log({f"val/{k}": v for k, v in val.items()}, step)
-                metrics.update({f"val/{k}": v for k, v in val.items()})
-            if world > 1:
-                dist.barrier()
-        if config.ckpt_every and step % config.ckpt_every == 0 or step in (config.steps, stop_at):
-            last_path = save(step, position)
-    if bar is not None:
-        bar.close()
-    logger.close()
-    if world > 1:
-        dist.barrier()
-    return {"step": step, "metrics": metrics, "checkpoint": str(last_path) if last_path else None}
-
-
-def _resume(root: Path, model, ema, optimizer, scheduler, config: TrainConfig,
-            model_config, allow_config_change: bool) -> tuple[int, int, list[dict[str, Any]]]:
-    """Load ``root/last`` into the model, EMA, optimizer and scheduler; returns its step, its
-    sampler position and the record of config changes across resumes (the checkpoint's own,
-    plus this resume's differences from the checkpoint's training config, if any).
-
-    ConfigError for a missing checkpoint, another model config, or a changed training config
-    (:data:`RESUME_FIELDS`) unless ``allow_config_change`` (then logged)."""
-    path = ckpt.resolve(root / "last") if (root / "last").exists() else None
-    if path is None:
-        raise ConfigError(f"--resume: no checkpoint to resume from in {root}")
-    saved = ckpt.read_config(path)
-    if saved.get("model") != to_dict(model_config):
-        raise ConfigError(f"--resume: {path} was trained with another model config "
-                          f"(preset {saved.get('preset')!r}); use the run's own config")
-    changes = config_changes(saved.get("train") or {}, to_dict(config))
-    if changes and not allow_config_change:
-        raise ConfigError(f"--resume: the config differs from the one {path} was trained with "
-                          f"({'; '.join(changes)}); resume with the run's own config, or pass "
-                          "--allow-config-change to continue with the new one (recorded in "
-                          "the checkpoints)")
-    history = list(saved.get("resumed_with_changes") or [])
-    if changes:
-        log.warning("resuming %s with a changed config: %s", path, "; ".join(changes))
-        history.append({"step": int(saved.get("step", 0)), "changes": changes})
-    ckpt.load_into(model, ckpt.load_weights(path / ckpt.MODEL_FILE), path / ckpt.MODEL_FILE)
-    ckpt.load_into(ema.module, ckpt.load_weights(path / ckpt.EMA_FILE), path / ckpt.EMA_FILE)
-    ema.n_averaged.fill_(int(saved.get("step", 1)))
-    state = ckpt.load_train_state(path)
-    optimizer.load_state_dict(state["optimizer"])
-    scheduler.load_state_dict(state["scheduler"])
-    return int(state["step"]), int(state["sampler_position"]), history
+    return save
