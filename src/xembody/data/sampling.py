@@ -28,35 +28,21 @@ class SamplingConfig:
         goal_min, goal_max: the goal frame is t+g with g uniform in [goal_min, goal_max] steps
             (paper: 20-40), clamped to the last frame.
         navigation_goal_range: (min, max) steps that replace goal_min..goal_max for navigation
-            and driving datasets; None (the default, the paper's text) uses goal_min..goal_max
-            everywhere. The topological navigator localizes on predicted distances and moves
-            its subgoal on when one falls under its close threshold (NoMaD: 3 steps); a distance
-            head trained on 20-40 step goals never predicts that, so a policy meant to navigate
-            by a map wants short goals here (GNM / NoMaD train distances 0-20). The minimum may
-            be 0 (the goal is the current frame, distance 0), as in GNM and NoMaD: it teaches
-            the head what "standing on the node" reads as. Actions are trained on those samples
-            too; the navigator never asks for waypoints to a node it already stands on, because
-            it moves its subgoal on once the predicted distance is under its close threshold.
+            and driving datasets (min may be 0: the goal is the current frame, distance 0);
+            None (the default, the paper's text) uses goal_min..goal_max everywhere. Why a map
+            navigator wants short goals here: docs/data.md, "Sampling".
         navigation_far_goal_prob: share of navigation (and driving) samples whose goal is a
             frame of the same episode MORE than the goal range's maximum M steps away, before
-            or after t, labelled distance M, with the goal shown and no action loss (their
-            ``action_pad`` is all True: the actions do not lead to that goal). Without them the
-            distance head never sees a pair further apart than M, so what it reads for a far
-            node is arbitrary: along a corridor it read 5-8 steps to nodes 35-59 behind the
-            robot, and the navigator's window never caught up. NoMaD and ViNT label their
-            negatives (a goal from another trajectory) M the same way; here they come from the
-            same episode, the look-alike views a map's neighbours are. An episode with no
-            frame that far gives an ordinary goal. 0 (the default) draws nothing extra from
-            the generator, so existing sample streams are unchanged.
+            or after t, labelled distance M, with the goal shown and ``action_pad`` all True
+            (no action loss). An episode with no frame that far gives an ordinary goal. 0 (the
+            default) draws nothing extra from the generator, so existing sample streams are
+            unchanged. Why: docs/data.md, "Sampling".
         navigation_place_goal_prob: share of navigation samples whose goal (t+g, drawn as
             usual) is replaced by a frame of ANOTHER trajectory taken where this one is at
             t+g (within ``navigation_place_radius``), with the same label g and this
-            trajectory's actions: a map is one run and the robot another, and a head trained
-            only on pairs from one run matches frames of one run (:mod:`xembody.data.places`).
-            Needs a dataset whose trajectories share a frame (``places.json``, written by
-            ``xembody sim record --runs-per-route``); elsewhere, and where no other run passed
-            that place, the goal stays, as it does for goals hidden from the model. 0 (the
-            default) draws nothing extra.
+            trajectory's actions (:mod:`xembody.data.places`). Needs a dataset with
+            ``places.json``; elsewhere, where no other run passed that place, and for hidden
+            goals, the goal stays. 0 (the default) draws nothing extra.
         navigation_place_radius: (metres, radians): another run's frame is at the place when
             its pose is within this distance and heading.
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).

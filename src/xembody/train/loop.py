@@ -69,9 +69,7 @@ def sample_noise(indices: torch.Tensor, seed: int, chunk: int, action_dim: int, 
 def ema_with_warmup(decay: float):
     """EMA update for ``AveragedModel`` whose decay ramps up as ``min(decay, (1+n)/(10+n))``.
 
-    A fixed 0.999 keeps 37% of the random initialization after 1,000 steps, so short runs
-    (CPU training, smoke tests) would evaluate a mostly untrained average; the ramp (as in
-    diffusers' EMAModel) follows the weights closely early and averages later.
+    Integer buffers are copied from the model. Why a ramp: docs/training.md ("EMA").
     """
 
     @torch.no_grad()
@@ -246,8 +244,7 @@ class Logger:
 class _Forward:
     """The model's training forward, ``torch.compile``d where ``config.compile`` asks; a
     compiled forward that fails (no C compiler, an unsupported op, a backend error) is logged
-    and replaced by the eager model for the rest of the run: the same computation, slower or
-    faster. Measured on 2 CPU cores, compiling did not pay (docs/training.md)."""
+    and replaced by the eager model for the rest of the run: the same computation."""
 
     def __init__(self, model: torch.nn.Module, compiled: torch.nn.Module | None):
         self.model = model
