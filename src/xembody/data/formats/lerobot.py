@@ -24,10 +24,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import re
-import threading
-from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -36,6 +33,12 @@ import numpy as np
 
 from xembody.data.episode import DataError, EncodedFrames, Episode, EpisodeRef, FeatureInfo
 from xembody.data.formats.base import DatasetReader
+from xembody.data.formats.parquet import (
+    column_to_numpy,
+    open_parquet,
+    read_index_range,
+    step_shape,
+)
 from xembody.data.formats.video import VideoFrames
 
 log = logging.getLogger(__name__)
@@ -46,150 +49,6 @@ DEFAULT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_i
 CAMERA_DTYPES = ("image", "video")
 VIDEO_TOLERANCE_PERIODS = 0.25
 """A video frame must lie within this fraction of a frame period of the row's time."""
-
-
-def _pa():
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError as exc:  # optional dependency (extra "lerobot")
-        raise DataError("reading LeRobot datasets needs pyarrow: pip install 'xembody[lerobot]'") from exc
-    return pa, pq
-
-
-# ---------------------------------------------------------------- per-process parquet cache
-
-_PARQUET: OrderedDict[str, Any] = OrderedDict()
-_PARQUET_LOCK = threading.Lock()
-_PARQUET_PID = os.getpid()
-MAX_OPEN_PARQUET = 8
-
-
-def _parquet(path: Path):
-    """The opened ``pyarrow.parquet.ParquetFile`` of ``path`` (cached per process)."""
-    global _PARQUET_PID
-    _, pq = _pa()
-    with _PARQUET_LOCK:
-        if os.getpid() != _PARQUET_PID:
-            _PARQUET.clear()  # forked worker: re-open rather than share the parent's handles
-            _PARQUET_PID = os.getpid()
-        key = str(path)
-        pf = _PARQUET.get(key)
-        if pf is None:
-            if not path.is_file():
-                raise DataError(f"{path}: parquet file does not exist")
-            try:
-                pf = pq.ParquetFile(path)
-            except Exception as exc:  # pyarrow raises ArrowInvalid / OSError on bad files
-                raise DataError(f"{path}: cannot open parquet file: {exc}") from exc
-            _PARQUET[key] = pf
-            while len(_PARQUET) > MAX_OPEN_PARQUET:
-                _PARQUET.popitem(last=False)
-        _PARQUET.move_to_end(key)
-        return pf
-
-
-def _read_index_range(path: Path, start: int, stop: int, columns: list[str], where: str):
-    """Rows of ``path`` whose ``index`` column is in ``[start, stop)``, as a pyarrow Table.
-
-    Only the row groups whose ``index`` statistics overlap the range are read (all row groups'
-    ``index`` column when the file has no statistics).
-    """
-    import pyarrow.compute as pc
-
-    pf = _parquet(path)
-    names = pf.schema_arrow.names
-    if "index" not in names:
-        raise DataError(f"{path}: no 'index' column ({where})")
-    missing = [c for c in columns if c not in names]
-    if missing:
-        raise DataError(f"{path}: missing column(s) {missing} ({where}); file has {names}")
-    md = pf.metadata
-    # Statistics are per leaf column (a struct or list column has several), so find it by path.
-    col = next(j for j in range(md.num_columns) if md.schema.column(j).path == "index")
-    groups = []
-    for g in range(md.num_row_groups):
-        stats = md.row_group(g).column(col).statistics
-        if stats is None or not stats.has_min_max:
-            groups = None
-            break
-        if stats.max >= start and stats.min < stop:
-            groups.append(g)
-    if groups is None:
-        index = pf.read(columns=["index"]).column("index").to_numpy()
-        bounds = np.cumsum([0] + [md.row_group(g).num_rows for g in range(md.num_row_groups)])
-        rows = np.flatnonzero((index >= start) & (index < stop))
-        groups = sorted({int(np.searchsorted(bounds, r, side="right") - 1) for r in rows})
-    wanted = list(dict.fromkeys([*columns, "index"]))
-    try:
-        table = pf.read_row_groups(groups, columns=wanted)
-    except Exception as exc:
-        raise DataError(f"{path}: cannot read row groups {groups} ({where}): {exc}") from exc
-    index = table.column("index")
-    return table.filter(pc.and_(pc.greater_equal(index, start), pc.less(index, stop)))
-
-
-# ---------------------------------------------------------------- column conversion
-
-
-def _numpy_dtype(name: str, where: str) -> np.dtype:
-    try:
-        return np.dtype(name)
-    except TypeError:
-        raise DataError(f"{where}: unknown dtype '{name}'") from None
-
-
-def column_to_numpy(column, feature: Mapping, where: str) -> np.ndarray:
-    """Convert a pyarrow column of ``T`` rows to numpy ``[T, *shape]`` of the declared dtype.
-
-    Scalar columns give ``[T]``; (nested, fixed or variable size) list columns give
-    ``[T, *feature["shape"]]`` after checking that the element count matches.
-    """
-    pa, _ = _pa()
-    arr = column.combine_chunks() if hasattr(column, "combine_chunks") else column
-    dtype = feature.get("dtype")
-    if arr.null_count:
-        raise DataError(f"{where}: {arr.null_count} null values")
-    if dtype == "string":
-        return np.array(arr.to_pylist(), dtype=object)
-    n = len(arr)
-    values, inner = arr, []
-    while pa.types.is_list(values.type) or pa.types.is_large_list(values.type) or \
-            pa.types.is_fixed_size_list(values.type):
-        if pa.types.is_fixed_size_list(values.type):
-            inner.append(values.type.list_size)
-        else:
-            import pyarrow.compute as pc
-
-            lengths = np.unique(pc.list_value_length(values).to_numpy(zero_copy_only=False))
-            if len(lengths) > 1:
-                raise DataError(f"{where}: rows hold lists of different lengths {lengths.tolist()}")
-            inner.append(int(lengths[0]) if len(lengths) else 0)
-        values = values.flatten()
-        if values.null_count:
-            raise DataError(f"{where}: {values.null_count} null list elements")
-    try:
-        out = values.to_numpy(zero_copy_only=False).astype(_numpy_dtype(dtype, where), copy=False)
-    except (ValueError, TypeError) as exc:  # e.g. strings in a float32 column
-        raise DataError(f"{where}: declared dtype {dtype} but the column holds {values.type} "
-                        f"values that do not convert ({exc})") from None
-    if not inner:
-        return out
-    shape = tuple(int(s) for s in feature.get("shape", inner))
-    if math.prod(shape) != math.prod(inner):
-        raise DataError(
-            f"{where}: declared shape {list(shape)} but rows hold {math.prod(inner)} values "
-            f"(nested as {inner})"
-        )
-    return out.reshape((n, *shape))
-
-
-def _step_shape(arrow_type, feature: Mapping) -> tuple[int, ...]:
-    pa, _ = _pa()
-    if pa.types.is_list(arrow_type) or pa.types.is_large_list(arrow_type) or \
-            pa.types.is_fixed_size_list(arrow_type):
-        return tuple(int(s) for s in feature.get("shape", ()))
-    return ()
 
 
 # ---------------------------------------------------------------- reader
@@ -312,7 +171,7 @@ class LeRobotReader(DatasetReader):
         """The episodes metadata rows (without the per-episode stats columns)."""
         rows = []
         for file in self._episode_files():
-            pf = _parquet(file)
+            pf = open_parquet(file)
             columns = [c for c in pf.schema_arrow.names if not c.startswith("stats/")]
             for need in ("episode_index", "length", "dataset_from_index", "dataset_to_index"):
                 if need not in columns:
@@ -385,7 +244,7 @@ class LeRobotReader(DatasetReader):
         episode_id = f"episode_{ep:06d}"
         where = f"{path}: episode {episode_id}"
         columns = [k for k, s in self.feature_specs.items() if s["dtype"] != "video"]
-        table = _read_index_range(path, start, stop, columns, where)
+        table = read_index_range(path, start, stop, columns, where)
         index = table.column("index").to_numpy()
         if len(index) != stop - start or not np.array_equal(index, np.arange(start, stop)):
             raise DataError(f"{where}: expected rows with index {start}..{stop - 1} "
@@ -463,7 +322,7 @@ class LeRobotReader(DatasetReader):
         refs = [r for rs in self.splits().values() for r in rs]
         if refs:
             first = EpisodeLocator.of(refs[0].locator)
-            schema = _parquet(self.data_path(first.chunk, first.file)).schema_arrow
+            schema = open_parquet(self.data_path(first.chunk, first.file)).schema_arrow
         out = {}
         for key, spec in self.feature_specs.items():
             extra = {"names": spec.get("names")}
@@ -474,7 +333,7 @@ class LeRobotReader(DatasetReader):
                                        extra=extra)
                 continue
             if schema is not None and key in schema.names:
-                shape = _step_shape(schema.field(key).type, spec)
+                shape = step_shape(schema.field(key).type, spec)
             else:
                 shape = tuple(spec.get("shape", ()))
             kind = "text" if spec["dtype"] == "string" else "tensor"
@@ -484,7 +343,7 @@ class LeRobotReader(DatasetReader):
     def tasks(self) -> dict[int, str]:
         """``task_index -> task string`` from ``meta/tasks.parquet``."""
         path = self.path / "meta" / "tasks.parquet"
-        table = _parquet(path).read()
+        table = open_parquet(path).read()
         text = next((c for c in ("task", "__index_level_0__") if c in table.column_names), None)
         if text is None or "task_index" not in table.column_names:
             raise DataError(f"{path}: expected columns 'task_index' and the task string "

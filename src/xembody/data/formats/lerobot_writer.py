@@ -24,7 +24,8 @@ import numpy as np
 
 from xembody.atomic import replace_dir, temp_dir_beside
 from xembody.data.episode import DataError, Episode
-from xembody.data.formats.lerobot import CAMERA_DTYPES, DEFAULT_COLUMNS, _numpy_dtype, _pa
+from xembody.data.formats.lerobot import CAMERA_DTYPES, DEFAULT_COLUMNS
+from xembody.data.formats.parquet import numpy_dtype, pyarrow_modules
 from xembody.data.formats.video import VideoWriter
 
 _STAT_QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
@@ -75,7 +76,7 @@ def _aggregate_stats(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray
 
 
 def _arrow_type(spec: Mapping):
-    pa, _ = _pa()
+    pa, _ = pyarrow_modules()
     dtype = spec["dtype"]
     if dtype == "image":
         return pa.struct([("bytes", pa.binary()), ("path", pa.string())])
@@ -101,7 +102,7 @@ def _hf_feature(spec: Mapping) -> dict:
 
 def _numpy_to_arrow(value: np.ndarray, arrow_type):
     """``[T, *shape]`` numpy -> arrow array of ``arrow_type`` (nested fixed-size lists)."""
-    pa, _ = _pa()
+    pa, _ = pyarrow_modules()
     if pa.types.is_fixed_size_list(arrow_type):
         size = arrow_type.list_size
         inner = value.reshape(value.shape[0] * size, *value.shape[2:])
@@ -146,7 +147,7 @@ def _write_episodes(tmp: Path, root: Path, fps: float, specs: dict, all_specs: d
 
     Returns the episodes-metadata rows, the tasks, per-feature per-episode stats and the
     number of frames. Sets each video spec's ``info``."""
-    pa, pq = _pa()
+    pa, pq = pyarrow_modules()
     video_keys = [k for k, s in specs.items() if s["dtype"] == "video"]
     columns = schema.names
     stat_keys = [k for k, s in all_specs.items() if s["dtype"] != "string"]
@@ -232,14 +233,14 @@ def write_lerobot_dataset(
     Returns ``root``. One data file (one row group per episode), one episodes file and one
     video per camera are written, which the v3.0 layout allows for any size.
     """
-    pa, pq = _pa()
+    pa, pq = pyarrow_modules()
     root = Path(root)
     specs = {k: dict(v) for k, v in features.items() if k not in DEFAULT_COLUMNS}
     for key, spec in specs.items():
         if spec.get("dtype") is None:
             raise DataError(f"{root}: features.{key}: missing 'dtype'")
         if spec["dtype"] not in (*CAMERA_DTYPES, "string"):
-            _numpy_dtype(spec["dtype"], f"{root}: features.{key}")
+            numpy_dtype(spec["dtype"], f"{root}: features.{key}")
     all_specs = {**specs, **_DEFAULT_SPECS}
     video_keys = [k for k, s in specs.items() if s["dtype"] == "video"]
     columns = [k for k, s in all_specs.items() if s["dtype"] != "video"]
@@ -283,7 +284,7 @@ def write_lerobot_dataset(
 
 def _write_tasks(path: Path, tasks: Mapping[str, int]) -> None:
     """tasks.parquet as lerobot writes it: the task string is the pandas index."""
-    pa, pq = _pa()
+    pa, pq = pyarrow_modules()
     pandas_meta = {
         "index_columns": ["__index_level_0__"],
         "column_indexes": [],
