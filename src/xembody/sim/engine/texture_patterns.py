@@ -15,12 +15,23 @@ from __future__ import annotations
 
 import colorsys
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from xembody.sim.engine.textures import TextureSpec
+
+class TextureSpec(Protocol):
+    """What a generator reads of a :class:`xembody.sim.engine.textures.TextureSpec` (defined
+    there, with the cache key; a protocol here so the two modules do not import each other)."""
+
+    width: int
+    height: int
+
+    @property
+    def opts(self) -> dict: ...
+
+    def rng(self, *salt: int) -> np.random.Generator: ...
+
 
 GENERATOR_VERSION = 1  # bump when any generator's output changes: old cache files go unused
 SPLITS = {"train": 1, "eval": 2, "fixed": 3}  # each split's random stream: part of every seed
@@ -101,7 +112,7 @@ def text_lines(img, rng, x0, y0, x1, y1, colour, line: float = 3.0) -> None:
 
 
 # --- generators: each takes the spec and returns float [H, W, 3] in 0..1 --------------------
-Generator = Callable[["TextureSpec"], np.ndarray]
+Generator = Callable[[TextureSpec], np.ndarray]
 GENERATORS: dict[str, Generator] = {}
 
 
