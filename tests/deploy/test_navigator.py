@@ -367,3 +367,13 @@ def test_warns_when_the_distance_head_never_saw_short_goals(tiny_checkpoint, cap
         assert ("trained on goals 20-40 steps ahead" in caplog.text) is warns
     assert policy.trained_goal_range(navigation=True) == (1, 20)
     assert policy.trained_goal_range(navigation=False) == (20, 40)
+
+
+def test_a_camera_image_of_another_size_than_the_map_is_refused(scripted):
+    policy = scripted(distance_fn=route_distance({"pos": 0.0}))
+    nav = TopologicalNavigator(policy, make_map(6), NavigatorConfig(dataset="nav"))
+    with pytest.raises(ValueError, match=r"camera gives \[16, 16, 3\], the map's node images "
+                                         r"are \[8, 8, 3\] \(camera 'image'\)"):
+        nav.step(np.zeros((16, 16, 3), np.uint8))
+    assert policy.calls == []  # refused before any prediction
+    assert nav.step(np.zeros((8, 8, 3), np.uint8)).node == 0

@@ -228,10 +228,18 @@ class TopologicalNavigator:
     def step(self, image: np.ndarray, *, sample: bool = True) -> NavigationStep:
         """Take the current camera image uint8 [H, W, 3]; localize, choose a subgoal, sample.
 
+        Raises ValueError when ``image`` is not the size of the map's node images.
         ``sample=False`` only localizes (one ``predict`` call instead of two; ``waypoint`` is
         zero), for a caller that does not move the base this step.
         """
         cfg = self.config
+        mapped = self.map.images[0].shape
+        if np.shape(image) != mapped:
+            # the distance head compares the live view with the nodes pixel by pixel: a map
+            # from another camera or image size is another view of the same place
+            raise ValueError(f"image: the camera gives {list(np.shape(image))}, the map's node "
+                             f"images are {list(mapped)} (camera {self.map.camera!r}); record "
+                             "the map with the camera and image size the robot navigates with")
         obs = self.history.push(image)
         last = len(self._nodes) - 1
         lo, hi = max(0, self._at - cfg.radius), min(last, self._at + cfg.radius)
