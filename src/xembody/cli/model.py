@@ -76,6 +76,34 @@ def register(subparsers) -> None:
     probe.add_argument("--json", action="store_true", help="print JSON instead of a table")
     probe.set_defaults(func=_probe_distance)
 
+    steer = sub.add_parser(
+        "probe-steering",
+        help="does the action head steer back to the route? its waypoints from poses beside it",
+        description="Record a map of each probed layout with the expert; at every "
+                    "--place-stride-th node put the robot on the route turned by each yaw "
+                    "offset and shifted by each lateral offset, and read the checkpoint's "
+                    "waypoints towards the node --goal-ahead nodes on next to the oracle's "
+                    "(the route from the same pose). Fits the last waypoint's lateral "
+                    "coordinate to the offsets for both; recovery = the policy's yaw gain over "
+                    "the oracle's (1 = steers back as the route asks, 0 = straight on).")
+    steer.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
+    steer.add_argument("--scene", default="eval_hallway",
+                       help="navigation scene (default eval_hallway; see `xembody sim list`)")
+    steer.add_argument("--embodiment", default="locobot", help="robot whose camera is used")
+    steer.add_argument("--layouts", type=int, default=1, help="layouts probed (default 1)")
+    steer.add_argument("--layout-seed-start", type=int, default=0,
+                       help="first layout seed (default 0: the evaluation map's layout)")
+    steer.add_argument("--place-stride", type=int, default=24,
+                       help="probe every N-th map node (default 24)")
+    steer.add_argument("--goal-ahead", type=int, default=4,
+                       help="the goal is the map node this many nodes on (default 4: the "
+                            "navigator's next followed node at 1 s spacing)")
+    steer.add_argument("--dataset", help="the checkpoint's dataset to ask in (default: the "
+                                         "robot's own or the first navigation dataset)")
+    steer.add_argument("--out", help="also write the result as JSON to this file")
+    steer.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    steer.set_defaults(func=_probe_steering)
+
 
 def _summary(args) -> int:
     from xembody.config import apply_overrides, from_dict, to_dict
@@ -128,19 +156,36 @@ def _embedding(args) -> int:
     return 0
 
 
-def _probe_distance(args) -> int:
+def _run_probe(args, config, probe, render) -> int:
+    """Load the checkpoint, run ``probe(policy, config)``, write ``--out``, print the table
+    (``render``) or ``--json``."""
     from xembody.atomic import write_json_atomic
     from xembody.deploy.policy import Policy
+
+    config.validate()
+    policy = Policy.from_pretrained(args.checkpoint)
+    result = probe(policy, config, progress=not args.json)
+    if args.out:
+        write_json_atomic(args.out, result)
+    print(json.dumps(result, indent=1) if args.json else render(result))
+    return 0
+
+
+def _probe_distance(args) -> int:
     from xembody.eval.distance_probe import DistanceProbeConfig, format_probe, probe_distance
 
     config = DistanceProbeConfig(scene=args.scene, embodiment=args.embodiment,
                                  layouts=args.layouts, layout_seed_start=args.layout_seed_start,
                                  runs=args.runs, stride=args.stride, tolerance=args.tolerance,
                                  dataset=args.dataset)
-    config.validate()
-    policy = Policy.from_pretrained(args.checkpoint)
-    result = probe_distance(policy, config, progress=not args.json)
-    if args.out:
-        write_json_atomic(args.out, result)
-    print(json.dumps(result, indent=1) if args.json else format_probe(result))
-    return 0
+    return _run_probe(args, config, probe_distance, format_probe)
+
+
+def _probe_steering(args) -> int:
+    from xembody.eval.steering_probe import SteeringProbeConfig, format_steering, probe_steering
+
+    config = SteeringProbeConfig(scene=args.scene, embodiment=args.embodiment,
+                                 layouts=args.layouts, layout_seed_start=args.layout_seed_start,
+                                 place_stride=args.place_stride, goal_ahead=args.goal_ahead,
+                                 dataset=args.dataset)
+    return _run_probe(args, config, probe_steering, format_steering)
