@@ -58,22 +58,11 @@ def register(subparsers) -> None:
                     "node of the map (whole-map arg-min within --tolerance nodes of the "
                     "robot's node = localized). Targets: medians g=0 under 2, g=5 in 3-7, "
                     "g=10 in 7-13, g=20 above 15; 90%% of poses localized.")
-    probe.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
-    probe.add_argument("--scene", default="eval_hallway",
-                       help="navigation scene (default eval_hallway; see `xembody sim list`)")
-    probe.add_argument("--embodiment", default="locobot", help="robot driving the runs")
-    probe.add_argument("--layouts", type=int, default=2, help="layouts probed (default 2)")
-    probe.add_argument("--layout-seed-start", type=int, default=0,
-                       help="first layout seed (default 0: the evaluation map's layout; for a "
-                            "training family use seeds its recordings did not)")
+    _probe_arguments(probe, layouts=2)
     probe.add_argument("--runs", type=int, default=2, help="runs per layout besides the map's")
     probe.add_argument("--stride", type=int, default=4, help="probe every N-th step of a run")
     probe.add_argument("--tolerance", type=int, default=2,
                        help="nodes off that still count as localized (default 2)")
-    probe.add_argument("--dataset", help="the checkpoint's dataset to ask in (default: the "
-                                         "robot's own or the first navigation dataset)")
-    probe.add_argument("--out", help="also write the result as JSON to this file")
-    probe.add_argument("--json", action="store_true", help="print JSON instead of a table")
     probe.set_defaults(func=_probe_distance)
 
     steer = sub.add_parser(
@@ -86,22 +75,12 @@ def register(subparsers) -> None:
                     "(the route from the same pose). Fits the last waypoint's lateral "
                     "coordinate to the offsets for both; recovery = the policy's yaw gain over "
                     "the oracle's (1 = steers back as the route asks, 0 = straight on).")
-    steer.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
-    steer.add_argument("--scene", default="eval_hallway",
-                       help="navigation scene (default eval_hallway; see `xembody sim list`)")
-    steer.add_argument("--embodiment", default="locobot", help="robot whose camera is used")
-    steer.add_argument("--layouts", type=int, default=1, help="layouts probed (default 1)")
-    steer.add_argument("--layout-seed-start", type=int, default=0,
-                       help="first layout seed (default 0: the evaluation map's layout)")
+    _probe_arguments(steer, layouts=1)
     steer.add_argument("--place-stride", type=int, default=24,
                        help="probe every N-th map node (default 24)")
     steer.add_argument("--goal-ahead", type=int, default=4,
                        help="the goal is the map node this many nodes on (default 4: the "
                             "navigator's next followed node at 1 s spacing)")
-    steer.add_argument("--dataset", help="the checkpoint's dataset to ask in (default: the "
-                                         "robot's own or the first navigation dataset)")
-    steer.add_argument("--out", help="also write the result as JSON to this file")
-    steer.add_argument("--json", action="store_true", help="print JSON instead of a table")
     steer.set_defaults(func=_probe_steering)
 
 
@@ -154,6 +133,23 @@ def _embedding(args) -> int:
         print("in-sample R2 from fewer than 4 x D pairs (D: the embedding's size) is mostly "
               "memorization: read the held-out figure, or raise --episodes / --per-episode")
     return 0
+
+
+def _probe_arguments(parser, layouts: int) -> None:
+    """The arguments both simulator probes take."""
+    parser.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
+    parser.add_argument("--scene", default="eval_hallway",
+                        help="navigation scene (default eval_hallway; see `xembody sim list`)")
+    parser.add_argument("--embodiment", default="locobot", help="robot that drives (its camera and speed)")
+    parser.add_argument("--layouts", type=int, default=layouts,
+                        help=f"layouts probed (default {layouts})")
+    parser.add_argument("--layout-seed-start", type=int, default=0,
+                        help="first layout seed (default 0: the evaluation map's layout; for a "
+                             "training family use seeds its recordings did not)")
+    parser.add_argument("--dataset", help="the checkpoint's dataset to ask in (default: the "
+                                          "robot's own or the first navigation dataset)")
+    parser.add_argument("--out", help="also write the result as JSON to this file")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def _run_probe(args, config, probe, render) -> int:

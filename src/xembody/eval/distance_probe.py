@@ -145,6 +145,28 @@ def summarize_readings(readings: dict[str, dict[int, list[float]]],
     return {"readings": table, "localized_share": share, "poses": len(localized)}
 
 
+def navigation_dataset(policy, scene: str, embodiment: str, dataset: str | None,
+                       why: str) -> str:
+    """The checkpoint's navigation dataset a probe asks in, after checking its inputs.
+
+    Raises ConfigError naming ``--scene`` when ``scene`` (options allowed, e.g.
+    ``eval_hallway+corner_markers``) is not a navigation scene, the checkpoint (and ``why``
+    it cannot be probed) when it was trained without navigation data, or the checkpoint's
+    datasets when ``dataset`` is not one of them.
+    """
+    try:
+        parse_scene_name(scene)
+    except (KeyError, ValueError) as exc:
+        raise ConfigError(f"--scene {scene!r}: not a navigation scene ({exc}); scenes: "
+                          f"{list(SCENES)}") from None
+    if not any(d.spec.is_navigation for d in policy.datasets.values()):
+        raise ConfigError(f"{getattr(policy, 'checkpoint', 'the policy')}: trained without "
+                          f"navigation data ({sorted(policy.datasets)}); {why}")
+    dataset = dataset or default_dataset(policy, embodiment, navigation=True)
+    policy.dataset(dataset)  # names the checkpoint's datasets when unknown
+    return dataset
+
+
 def probe_distance(policy, config: DistanceProbeConfig, *, progress: bool = True) -> dict:
     """Run the probe (module docstring) with ``policy`` (a :class:`~xembody.deploy.policy.Policy`).
 
@@ -154,16 +176,8 @@ def probe_distance(policy, config: DistanceProbeConfig, *, progress: bool = True
     expert cannot drive.
     """
     config.validate()
-    try:  # a scene name may carry options (eval_hallway+corner_markers)
-        parse_scene_name(config.scene)
-    except (KeyError, ValueError) as exc:
-        raise ConfigError(f"--scene {config.scene!r}: not a navigation scene ({exc}); scenes: "
-                          f"{list(SCENES)}") from None
-    if not any(d.spec.is_navigation for d in policy.datasets.values()):
-        raise ConfigError(f"{policy.checkpoint}: trained without navigation data "
-                          f"({sorted(policy.datasets)}); its distance head never read a map")
-    dataset = config.dataset or default_dataset(policy, config.embodiment, navigation=True)
-    policy.dataset(dataset)  # names the checkpoint's datasets when unknown
+    dataset = navigation_dataset(policy, config.scene, config.embodiment, config.dataset,
+                                 "its distance head never read a map")
     size = (policy.config.image_size, policy.config.image_size)
     context = policy.config.context
     readings = {"own": {g: [] for g in config.offsets}, "map": {g: [] for g in config.offsets}}

@@ -29,13 +29,11 @@ import numpy as np
 
 from xembody.config import ConfigError
 from xembody.data.formats.topomap import TopologicalMap
-from xembody.eval.agents import default_dataset
-from xembody.eval.distance_probe import RUN_SEED_START
+from xembody.eval.distance_probe import RUN_SEED_START, navigation_dataset
 from xembody.eval.mobile import map_env
 from xembody.eval.oracles import OraclePolicy
 from xembody.sim.navigation.env import NoRouteError
 from xembody.sim.navigation.record import record_map
-from xembody.sim.navigation.scenes import SCENES, parse_scene_name
 
 
 @dataclass
@@ -108,16 +106,8 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
     Raises ConfigError for an unknown scene or a checkpoint trained without navigation data.
     """
     config.validate()
-    try:
-        parse_scene_name(config.scene)
-    except (KeyError, ValueError) as exc:
-        raise ConfigError(f"--scene {config.scene!r}: not a navigation scene ({exc}); scenes: "
-                          f"{list(SCENES)}") from None
-    if not any(d.spec.is_navigation for d in policy.datasets.values()):
-        raise ConfigError(f"{getattr(policy, 'checkpoint', 'the policy')}: trained without "
-                          f"navigation data ({sorted(policy.datasets)}); it has no waypoints")
-    dataset = config.dataset or default_dataset(policy, config.embodiment, navigation=True)
-    policy.dataset(dataset)  # names the checkpoint's datasets when unknown
+    dataset = navigation_dataset(policy, config.scene, config.embodiment, config.dataset,
+                                 "it has no waypoints")
     size = (policy.config.image_size, policy.config.image_size)
     frames = policy.config.num_frames
     rows = []
