@@ -17,10 +17,8 @@ from tqdm import tqdm
 from xembody.atomic import write_bytes_atomic
 from xembody.data.formats.video import write_video
 from xembody.eval.agents import AgentSpec, build_agent
-from xembody.eval.suites import EGG_PHASES, EvalTask, make_env
+from xembody.eval.suites import EGG_PHASES, EVAL_SEED_START, EvalTask, make_env
 from xembody.stats import wilson_interval
-
-EVAL_SEED_START = 100_000
 
 
 def _tile(images: list[np.ndarray]) -> np.ndarray:

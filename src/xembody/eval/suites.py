@@ -11,6 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# Evaluation seeds start here, so they never reproduce a scene the recorder used for training
+# data (recording seeds count up from 0).
+EVAL_SEED_START = 100_000
+
 MANIPULATION_TASKS = ("two_object_reach", "cluttered_grasp", "novel_cluttered_grasp",
                       "toy_kitchen", "shelf")
 
