@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "xembody.cli.serve",
     "xembody.cli.eval",
     "xembody.cli.demo",
+    "xembody.cli.study",
 ]
 
 

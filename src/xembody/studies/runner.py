@@ -1,0 +1,569 @@
+"""``run_study``: record once, train each arm, evaluate each checkpoint, report; resumable.
+
+The run folder (``runs/studies/NAME/``)::
+
+    study.json          study format, name, budget, xembody version (a folder of another
+                        format or study is refused)
+    study.yaml          the study as run (at its budget)
+    study.log           what ran, when, how long
+    results.json, results.md, <suite>.png, navigation_by_robot.png
+    maps/               the navigation suite's maps, recorded once for every arm
+    arms/<arm>/arm.json the arm's fingerprint and everything it hashes; its training sessions
+    arms/<arm>/configs/ mixture.yaml and train.yaml (``xembody train --config`` reruns it)
+    arms/<arm>/run/     the training run (checkpoints, TensorBoard)
+    arms/<arm>/eval/    its evaluation (videos, navigation traces)
+    arms/<arm>/done.json  written atomically once the arm is evaluated: a finished arm
+    retired/            arms (or evaluations) moved aside by --retrain-changed or a changed
+                        evaluation, never deleted
+
+Recordings go to a cache shared by every arm and every study (``runs/studies/_data``), one
+folder per recording spec (its hash in the name), complete once ``recording.json`` is in it.
+
+Per arm, in the study's order: skipped when ``done.json`` holds its fingerprint (and the
+evaluation's); evaluated again when only the evaluation changed; trained on (``--resume``
+machinery of :func:`~xembody.train.loop.train`) from the last checkpoint when a run with its
+fingerprint stopped part way; refused, before anything runs, when it was trained under another
+config, unless ``retrain_changed`` (the old arm goes to ``retired/``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from xembody import __version__
+from xembody.atomic import atomic_path, write_json_atomic
+from xembody.config import ConfigError, to_dict
+from xembody.studies.config import STUDY_FORMAT, Arm, Recording, StudyConfig
+
+STUDY_FILE = "study.json"
+DONE_FILE = "done.json"
+ARM_FILE = "arm.json"
+RECORDING_FILE = "recording.json"
+
+
+def default_out(study: StudyConfig, root: Path = Path("runs/studies")) -> Path:
+    """``runs/studies/NAME`` at budget 1, ``runs/studies/NAME-budget<F>`` at any other, so a
+    smoke run never mixes with the study's results."""
+    return root / (study.name if study.budget == 1 else f"{study.name}-budget{study.budget:g}")
+
+
+def default_data_dir(out: Path) -> Path:
+    """The recordings cache beside the study folders (``_data`` is no study's name)."""
+    return out.parent / "_data"
+
+
+def fingerprint(material: Any) -> str:
+    return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: unreadable ({exc}); move it away to run that arm again") from None
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def _now() -> str:
+    return datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def _finite(value):
+    """JSON-safe: NaN and infinities as null, recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+class StudyLog:
+    """``study.log`` (every line time-stamped) and the progress lines on stdout."""
+
+    def __init__(self, path: Path, echo: bool = True):
+        self.path, self.echo = path, echo
+
+    def __call__(self, message: str) -> None:
+        with open(self.path, "a") as f:
+            f.write(f"{_now()} {message}\n")
+        if self.echo:
+            print(message, flush=True)
+
+
+# ------------------------------------------------------------------------ the run folder
+def open_run_folder(study: StudyConfig, out: Path) -> None:
+    """Create ``out`` for ``study`` or check that it is this study's, of this format.
+    ConfigError for a folder of another study format, of another study, or not a study's."""
+    meta = _read_json(out / STUDY_FILE) if out.is_dir() else None
+    if meta is None:
+        if out.is_dir() and any(out.iterdir()):
+            raise ConfigError(f"{out}: not a study run folder (no {STUDY_FILE}); pass another "
+                              "--out or move it away")
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / STUDY_FILE, {"study_format": STUDY_FORMAT, "study": study.name,
+                                             "budget": study.budget, "xembody": __version__,
+                                             "created": _now()})
+        return
+    if meta.get("study_format") != STUDY_FORMAT:
+        raise ConfigError(f"{out}: a run folder of study format {meta.get('study_format')!r} "
+                          f"(xembody {meta.get('xembody', '?')}); this xembody writes format "
+                          f"{STUDY_FORMAT} and does not continue it. Move it away or pass "
+                          "another --out; nothing in it was changed")
+    if meta.get("study") != study.name:
+        raise ConfigError(f"{out}: the run folder of study {meta.get('study')!r}, not "
+                          f"{study.name!r}; pass another --out")
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    """One runner per run folder (an advisory lock, released when the process ends)."""
+    with open(out / ".lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            raise ConfigError(f"{out}: a study runner is at work in this folder already "
+                              f"(pid {f.read().strip() or '?'}); wait for it or stop it") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        yield
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a background study stopped by ``kill``), raised where the runner is."""
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises :class:`Terminated` in the main thread, so that a killed study logs
+    where it stopped and releases its folder, as Ctrl-C does."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:  # a forked child: die as it would have
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        raise Terminated(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+# ----------------------------------------------------------------------------- recording
+def recording_folder(data_dir: Path, r: Recording) -> Path:
+    """The cache folder of one recording spec (its name aside: two studies calling the same
+    recording differently share it)."""
+    from xembody.sim.navigation.scenes import WORLD_VERSION
+
+    spec = {k: v for k, v in to_dict(r).items() if k != "name"}
+    key = fingerprint({"recording": spec, "world": WORLD_VERSION})
+    return data_dir / f"sim_{r.embodiment}_{r.task}-{key}"
+
+
+def record(r: Recording, data_dir: Path, workers: int, log: StudyLog,
+           progress: bool) -> Path:
+    """The dataset folder of ``r``, recorded into the cache unless it is there already."""
+    folder = recording_folder(data_dir, r)
+    done = _read_json(folder / RECORDING_FILE)
+    if done is not None:
+        return folder / done["path"]
+    log(f"recording {r.name}: {r.episodes} episodes of {r.embodiment} {r.task} at "
+        f"{r.image_size} px into {folder}")
+    t0 = time.perf_counter()
+    size = (r.image_size, r.image_size)
+    common = {"workers": workers, "seed_start": r.seed_start, "image_size": size,
+              "randomize": r.randomize, "overwrite": True, "progress": progress}
+    if r.kind == "arm":
+        from xembody.sim.record import record_dataset
+
+        path = record_dataset(r.embodiment, r.task, r.episodes, folder, **common)
+    elif r.kind == "car":
+        from xembody.sim.navigation.record import record_bdd100k_dataset
+
+        path = record_bdd100k_dataset(r.episodes, folder, embodiment=r.embodiment, scene=r.task,
+                                      gps_rate_hz=r.gps_rate_hz, **common)
+    else:
+        from xembody.sim.navigation.record import record_gnm_dataset
+
+        path = record_gnm_dataset(r.embodiment, r.task, r.episodes, folder,
+                                  excursion_rate=r.excursion_rate, redraw_rate=r.redraw_rate,
+                                  runs_per_route=r.runs_per_route, **common)
+    seconds = time.perf_counter() - t0
+    write_json_atomic(folder / RECORDING_FILE, {"recording": to_dict(r), "path":
+                                                str(Path(path).relative_to(folder)),
+                                                "seconds": round(seconds, 1), "finished": _now()})
+    log(f"recorded {r.name} in {_clock(seconds)}")
+    return Path(path)
+
+
+# ---------------------------------------------------------------------------- arm states
+@dataclass
+class ArmState:
+    """Where one arm stands: ``done``, ``evaluate`` (trained, its evaluation changed or not
+    run yet), ``train`` (new, or a run with its fingerprint to continue) or ``changed``
+    (trained under another config: refused unless --retrain-changed)."""
+
+    index: int
+    arm: Arm
+    folder: Path
+    material: dict
+    fingerprint: str
+    eval_material: dict
+    eval_fingerprint: str
+    status: str = "train"
+    changes: list[str] = field(default_factory=list)
+    done: dict | None = None
+
+
+def _changes(old: dict, new: dict) -> list[str]:
+    from xembody.train.resume import config_changes
+
+    return config_changes(old, new, tuple(sorted(set(old) | set(new))))
+
+
+def _last_step(run: Path) -> int | None:
+    """The step of ``run/checkpoints/last``, None when the run has no checkpoint."""
+    from xembody.train import checkpoint as ckpt
+
+    last = run / "checkpoints" / "last"
+    if not last.exists():
+        return None
+    return int(ckpt.read_config(ckpt.resolve(last)).get("step", 0))
+
+
+def plan(study: StudyConfig, out: Path) -> list[ArmState]:
+    """Every arm's state (see :class:`ArmState`)."""
+    states = []
+    for i, arm in enumerate(study.arms):
+        material, eval_material = study.arm_material(arm), study.eval_material(arm)
+        s = ArmState(i, arm, out / "arms" / arm.slug, material, fingerprint(material),
+                     eval_material, fingerprint(eval_material))
+        done, saved = _read_json(s.folder / DONE_FILE), _read_json(s.folder / ARM_FILE)
+        same = saved is not None and saved.get("fingerprint") == s.fingerprint
+        if done is not None and done.get("fingerprint") == s.fingerprint and same:
+            s.done = done
+            s.status = "done" if done.get("eval_fingerprint") == s.eval_fingerprint else "evaluate"
+        elif saved is not None and not same and (
+                done is not None or _last_step(s.folder / "run") is not None):
+            s.status = "changed"
+            s.changes = _changes(saved.get("material", {}), material) or [
+                "the code's fingerprint of it (the same settings)"]
+        elif same and _last_step(s.folder / "run") == material["train"]["steps"]:
+            s.status = "evaluate"
+        states.append(s)
+    return states
+
+
+def finished_arms(study: StudyConfig, out: Path) -> tuple[list[str], list[str]]:
+    """The arms finished in ``out`` under this config, and those finished under another
+    (from the done.json files; nothing is opened beyond them)."""
+    done, changed = [], []
+    for arm in study.arms:
+        record = _read_json(out / "arms" / arm.slug / DONE_FILE)
+        if record is not None:
+            same = record.get("fingerprint") == fingerprint(study.arm_material(arm))
+            (done if same else changed).append(arm.name)
+    return done, changed
+
+
+def _refusal(study: StudyConfig, out: Path, changed: list[ArmState]) -> str:
+    lines = [f"study {study.name}: {len(changed)} arm(s) in {out} were trained under another "
+             "config, and a finished arm is not trained again silently:"]
+    for s in changed:
+        state = "finished" if (s.folder / DONE_FILE).exists() else "part-trained"
+        shown = s.changes[:8] + ([f"... {len(s.changes) - 8} more"] if len(s.changes) > 8 else [])
+        lines.append(f"  arm {s.arm.name!r} ({state}): " + "; ".join(shown))
+    lines.append("Put the config back, pass --retrain-changed to train them again (the old "
+                 f"arms are kept in {out / 'retired'}), or pass another --out")
+    return "\n".join(lines)
+
+
+def _retire(path: Path, out: Path, label: str) -> Path:
+    """Move ``path`` to ``out/retired/<label>-<time>`` (never over an earlier one)."""
+    base = out / "retired" / f"{label}-{datetime.now():%Y%m%d-%H%M%S}"
+    target, n = base, 1
+    while target.exists():
+        target, n = base.with_name(f"{base.name}-{n}"), n + 1
+    target.parent.mkdir(parents=True, exist_ok=True)
+    os.rename(path, target)
+    return target
+
+
+# --------------------------------------------------------------------------------- run
+def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
+              retrain_changed: bool = False, workers: int | None = None,
+              progress: bool = False, echo: bool = True) -> dict:
+    """Run (or continue) ``study`` in ``out``; returns the results (also ``results.json``).
+
+    ``workers`` overrides the study's recording and evaluation processes; ``progress`` shows
+    the recorders', the training's and the evaluation's progress bars; ``echo`` prints the
+    progress lines (they always go to ``study.log``). ConfigError, before anything runs, for
+    a run folder of another format or study, or for arms trained under another config
+    (unless ``retrain_changed``)."""
+    out = Path(out)
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(out)
+    workers = workers or study.workers
+    open_run_folder(study, out)
+    with _locked(out), _terminate_as_interrupt():
+        log = StudyLog(out / "study.log", echo)
+        states = plan(study, out)
+        changed = [s for s in states if s.status == "changed"]
+        if changed and not retrain_changed:
+            raise ConfigError(_refusal(study, out, changed))
+        with atomic_path(out / "study.yaml") as tmp:
+            tmp.write_text(yaml.safe_dump({"budget": study.budget, **to_dict(study)},
+                                          sort_keys=False))
+        todo = [s for s in states if s.status != "done"]
+        log(f"study {study.name} (budget {study.budget:g}, xembody {__version__}): "
+            f"{len(states)} arms, {len(states) - len(todo)} done, {len(todo)} to run; "
+            f"output {out}")
+        for s in changed:
+            where = _retire(s.folder, out, s.arm.slug)
+            log(f"arm {s.arm.name!r}: trained under another config ({'; '.join(s.changes[:4])}"
+                f"); moved to {where}, training it again")
+            s.status, s.done = "train", None
+        t_study = time.perf_counter()
+        paths = _record_needed(study, todo, data_dir, workers, log, progress)
+        for s in states:
+            if s.status == "done":
+                log(f"arm {s.index + 1}/{len(states)} {s.arm.name!r}: done "
+                    f"({s.done['finished']}), skipped")
+                continue
+            try:
+                s.done = _run_arm(study, s, len(states), out, paths, workers, log, progress)
+            except BaseException as exc:
+                log(f"arm {s.index + 1}/{len(states)} {s.arm.name!r}: stopped "
+                    f"({type(exc).__name__}: {exc}); rerun the study to continue it")
+                raise
+            s.status = "done"
+            write_results(study, out, states)
+        results = write_results(study, out, states)
+        log(f"study {study.name}: {len(states)} arms done, this run took "
+            f"{_clock(time.perf_counter() - t_study)}; {out / 'results.md'}")
+        return results
+
+
+def _record_needed(study: StudyConfig, todo: list[ArmState], data_dir: Path, workers: int,
+                   log: StudyLog, progress: bool) -> dict[str, Path]:
+    """Record (or find in the cache) what the arms still to run need: the recordings of those
+    to train, the probe's for any to evaluate."""
+    names = [n for s in todo if s.status == "train" for n in s.arm.datasets]
+    if study.embedding is not None and todo:
+        names += study.embedding.datasets
+    recordings = study.recordings
+    return {n: record(recordings[n], data_dir, workers, log, progress)
+            for n in dict.fromkeys(names)}
+
+
+def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict[str, Path],
+             workers: int, log: StudyLog, progress: bool) -> dict:
+    from xembody.train import checkpoint as ckpt
+    from xembody.train.config import TrainConfig
+
+    t_arm = time.perf_counter()
+    head = f"arm {s.index + 1}/{total} {s.arm.name!r}"
+
+    def stage(text: str) -> None:
+        log(f"{head}: {text} [elapsed {_clock(time.perf_counter() - t_arm)}]")
+
+    folder, run = s.folder, s.folder / "run"
+    folder.mkdir(parents=True, exist_ok=True)
+    saved = _read_json(folder / ARM_FILE) or {}
+    if saved.get("fingerprint") != s.fingerprint:
+        saved = {"arm": s.arm.name, "fingerprint": s.fingerprint, "material": s.material,
+                 "created": _now(), "sessions": []}
+        write_json_atomic(folder / ARM_FILE, saved)
+    steps = s.material["train"]["steps"]
+    if s.status == "train":
+        config_path = _write_configs(study, s.arm, folder, paths)
+        config = TrainConfig.from_file(config_path)
+        reached = _last_step(run)
+        if reached is None or reached < steps:
+            from xembody.train.loop import train
+
+            stage(f"training {steps} steps" + (f" from step {reached} (resumed)" if reached
+                                               else "") + f", {config.preset}, batch "
+                  f"{config.batch_size}")
+            t0 = time.perf_counter()
+            trained = train(config, resume=reached is not None, progress=progress)
+            seconds = time.perf_counter() - t0
+            saved["sessions"].append({"from_step": reached or 0, "to_step": trained["step"],
+                                      "seconds": round(seconds, 1), "finished": _now(),
+                                      "metrics": _finite(trained["metrics"])})
+            write_json_atomic(folder / ARM_FILE, saved)
+            stage(f"trained to step {trained['step']} in {_clock(seconds)}")
+    checkpoint = ckpt.resolve(run / "checkpoints" / "last")
+    if s.done is not None:  # trained; its evaluation changed
+        kept = _retire_evaluation(folder, out, s.arm.slug)
+        stage(f"the evaluation changed; the old one moved to {kept}")
+    t0 = time.perf_counter()
+    tasks = study.eval.task_list()
+    episodes = study.eval.episodes
+    stage(f"evaluating {checkpoint.name} on {len(tasks)} task(s) x {episodes} episodes, "
+          f"seeds {study.eval.seed_start}-{study.eval.seed_start + episodes - 1}")
+    import torch
+
+    from xembody.eval.run import evaluate
+
+    threads = torch.get_num_threads()  # one worker evaluates in this process, on one thread
+    try:
+        result = evaluate(tasks, study.eval.agent_spec(str(checkpoint)), episodes,
+                          workers=workers, seed_start=study.eval.seed_start,
+                          image_size=s.eval_material["image_size"], videos=study.eval.videos,
+                          out=folder / "eval", maps_dir=out / "maps", progress=progress)
+        embedding = None
+        if study.embedding is not None:
+            stage(f"embedding analysis on {', '.join(study.embedding.datasets)}")
+            embedding = _embedding(study, checkpoint, out, paths)
+    finally:
+        torch.set_num_threads(threads)  # the next arm trains as the first did
+    eval_seconds = time.perf_counter() - t0
+    sessions = saved.get("sessions", [])
+    done = {"arm": s.arm.name, "fingerprint": s.fingerprint,
+            "eval_fingerprint": s.eval_fingerprint, "finished": _now(),
+            "checkpoint": str(checkpoint.relative_to(out.resolve()))
+            if checkpoint.is_relative_to(out.resolve()) else str(checkpoint),
+            "steps": steps, "train_minutes": round(sum(x["seconds"] for x in sessions) / 60, 2),
+            "eval_minutes": round(eval_seconds / 60, 2),
+            "train_metrics": sessions[-1]["metrics"] if sessions else {},
+            "tasks": _finite(_relative_files(result["tasks"], out)),
+            "embedding": _finite(embedding)}
+    write_json_atomic(folder / DONE_FILE, done)
+    rates = ", ".join(f"{k} {100 * t['success_rate']:.0f}%" for k, t in done["tasks"].items())
+    stage(f"done: {rates}")
+    return done
+
+
+def _write_configs(study: StudyConfig, arm: Arm, folder: Path, paths: dict[str, Path]) -> Path:
+    """``configs/mixture.yaml`` and ``configs/train.yaml`` of the arm (``xembody train
+    --config`` reads them as they are)."""
+    configs = folder / "configs"
+    configs.mkdir(parents=True, exist_ok=True)
+    mixture = arm.mixture(study.recordings, {n: str(paths[n].resolve()) for n in arm.datasets})
+    with atomic_path(configs / "mixture.yaml") as tmp:
+        tmp.write_text(yaml.safe_dump(mixture, sort_keys=False))
+    train = to_dict(study.arm_train(arm, out_dir=str((folder / "run").resolve())))
+    train.pop("base_dir")
+    path = configs / "train.yaml"
+    with atomic_path(path) as tmp:
+        tmp.write_text(yaml.safe_dump(train, sort_keys=False))
+    return path
+
+
+def _retire_evaluation(folder: Path, out: Path, slug: str) -> Path:
+    """Move an arm's evaluation (eval/, done.json) aside before it is evaluated again."""
+    staging = folder / f".eval-retired-{os.getpid()}"
+    staging.mkdir()
+    for name in ("eval", DONE_FILE):
+        if (folder / name).exists():
+            os.rename(folder / name, staging / name)
+    return _retire(staging, out, f"{slug}-eval")
+
+
+def _relative_files(tasks: dict, out: Path) -> dict:
+    """Videos and traces named relative to the study folder."""
+    root = out.resolve()
+
+    def rel(p: str) -> str:
+        path = Path(p).resolve()
+        return str(path.relative_to(root)) if path.is_relative_to(root) else p
+
+    return {k: {**t, "videos": [rel(v) for v in t.get("videos", [])]} for k, t in tasks.items()}
+
+
+def _embedding(study: StudyConfig, checkpoint: Path, out: Path, paths: dict[str, Path]) -> list:
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.deploy.policy import Policy
+    from xembody.eval.embedding import embedding_analysis, probe_sampling
+
+    probe = study.embedding
+    recordings = study.recordings
+    mixture_file = out / "probe_mixture.yaml"
+    entries = [{"spec": recordings[n].spec, "name": n, "path": str(paths[n].resolve()),
+                "weight": 1.0} for n in probe.datasets]
+    with atomic_path(mixture_file) as tmp:
+        tmp.write_text(yaml.safe_dump({"datasets": entries}, sort_keys=False))
+    policy = Policy.from_pretrained(str(checkpoint))
+    mixture = Mixture(MixtureConfig.from_file(mixture_file), probe_sampling(policy))
+    return embedding_analysis(policy, mixture, split=probe.split, episodes=probe.episodes,
+                              per_episode=probe.per_episode, seed=probe.seed,
+                              datasets=probe.datasets)
+
+
+def write_results(study: StudyConfig, out: Path, states: list[ArmState]) -> dict:
+    """``results.json``, ``results.md`` and the plots from the finished arms (the others
+    listed as pending)."""
+    from xembody.studies.report import write_report
+
+    arms = []
+    for s in states:
+        if s.status != "done" or s.done is None:
+            continue
+        d = s.done
+        arms.append({"arm": s.arm.name, "note": s.arm.note, "datasets": dict(s.arm.datasets),
+                     "balance": s.arm.balance, "preset": s.material["train"]["preset"],
+                     "batch_size": s.material["train"]["batch_size"],
+                     **{k: d[k] for k in ("steps", "train_minutes", "eval_minutes", "finished",
+                                          "checkpoint", "fingerprint", "train_metrics", "tasks",
+                                          "embedding")}})
+    first = study.eval.seed_start
+    results = {"study_format": STUDY_FORMAT, "study": study.name, "title": study.title,
+               "reproduces": study.reproduces, "budget": study.budget, "xembody": __version__,
+               "written": _now(),
+               "eval": {"tasks": [t.key for t in study.eval.task_list()],
+                        "episodes": study.eval.episodes,
+                        "seeds": [first, first + study.eval.episodes - 1],
+                        "interval": "95% Wilson"},
+               "arms": arms,
+               "pending": [s.arm.name for s in states if s.status != "done"],
+               "limitations": study.limitations}
+    write_json_atomic(out / "results.json", results)
+    write_report(results, out)
+    return results
+
+
+def main_detached(argv: list[str], out: Path) -> int:
+    """Start ``xembody`` with ``argv`` in a new session, its output appended to
+    ``<out>/study.out``; returns its process id."""
+    import subprocess
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "study.out", "ab") as sink:
+        proc = subprocess.Popen([sys.executable, "-m", "xembody.cli.main", *argv],
+                                stdout=sink, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+    return proc.pid
