@@ -357,7 +357,11 @@ def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
                 f"); moved to {where}, training it again")
             s.status, s.done = "train", None
         t_study = time.perf_counter()
-        paths = _record_needed(study, todo, data_dir, workers, log, progress)
+        try:
+            paths = _record_needed(study, todo, data_dir, workers, log, progress)
+        except BaseException as exc:
+            log(f"recording stopped ({type(exc).__name__}: {exc}); rerun the study to continue")
+            raise
         for s in states:
             if s.status == "done":
                 log(f"arm {s.index + 1}/{len(states)} {s.arm.name!r}: done "
