@@ -191,3 +191,20 @@ def test_sigterm_stops_a_study_as_ctrl_c_does():
         for _ in range(1000):  # the handler runs between two bytecodes
             pass
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+@pytest.mark.slow  # starts a second xembody process (imports torch: seconds)
+def test_detach_runs_the_study_in_the_background(finished, tmp_path, capsys):
+    import time
+
+    out = copy_of(finished, tmp_path)
+    n = len(log_lines(out))
+    assert main(["study", "run", str(SMOKE), "--out", str(out), "--data", str(finished[1]),
+                 "--detach"]) == 0
+    assert "runs in the background (pid " in capsys.readouterr().out
+    for _ in range(240):
+        if any("2 arms done" in line for line in log_lines(out, n)):
+            break
+        time.sleep(0.5)
+    assert sum("skipped" in line for line in log_lines(out, n)) == 2
+    assert "study smoke (budget 1" in (out / "study.out").read_text()

@@ -105,7 +105,13 @@ def _list(args) -> int:
 
 def _run(args, ref: str) -> int:
     from xembody.studies.config import load_study
-    from xembody.studies.runner import default_out, main_detached, open_run_folder, run_study
+    from xembody.studies.runner import (
+        Terminated,
+        default_out,
+        main_detached,
+        open_run_folder,
+        run_study,
+    )
 
     study = load_study(ref, args.configs).at_budget(args.budget)
     out = args.out or default_out(study)
@@ -122,7 +128,12 @@ def _run(args, ref: str) -> int:
         print(f"study {study.name} runs in the background (pid {pid}); follow it with\n"
               f"  tail -f {out / 'study.log'}\nits output goes to {out / 'study.out'}")
         return 0
-    run_study(study, out, data_dir=args.data, retrain_changed=args.retrain_changed,
-              workers=args.workers, progress=args.progress or sys.stderr.isatty())
+    try:
+        run_study(study, out, data_dir=args.data, retrain_changed=args.retrain_changed,
+                  workers=args.workers, progress=args.progress or sys.stderr.isatty())
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated): logged in study.log
+        print(f"study {study.name} stopped; run the same command again to continue it "
+              f"(finished arms are kept)", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
     print(f"results: {out / 'results.md'}, {out / 'results.json'}")
     return 0

@@ -564,7 +564,10 @@ def load_study(ref: str | Path, studies_dir: Path | None = None) -> StudyConfig:
     naming the file and the field for a bad config."""
     studies_dir = Path(studies_dir) if studies_dir is not None else default_studies_dir()
     path = Path(ref)
-    if path.suffix not in (".yaml", ".yml") or not path.exists():
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ConfigError(f"{path}: no such study file")
+    else:
         path = studies_dir / f"{ref}.yaml"
         if not path.exists():
             raise ConfigError(f"unknown study {str(ref)!r}; the studies in {studies_dir}: "
