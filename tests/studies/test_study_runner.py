@@ -115,7 +115,8 @@ def test_a_part_trained_arm_continues_from_its_checkpoint(finished, tmp_path):
     (arm / "done.json").unlink()
     config = TrainConfig.from_file(arm / "configs/train.yaml", [f"out_dir={arm / 'run'}"])
     train(config, progress=False, stop_after=10)  # killed at step 10
-    run_study(load_study(SMOKE), out, data_dir=finished[1], echo=False)
+    run_study(load_study(SMOKE), out, data_dir=finished[1], threads=2, echo=False)
+    assert yaml.safe_load((arm / "configs/train.yaml").read_text())["threads"] == 2  # --threads
     assert any("'Reach-only': training 20 steps from step 10 (resumed)" in line
                for line in log_lines(out, -8))
     done = json.loads((arm / "done.json").read_text())

@@ -48,6 +48,10 @@ def register(subparsers) -> None:
                         "folder)")
     p.add_argument("--workers", type=int, help="recording and evaluation processes (default: "
                                                "the study's; results do not depend on it)")
+    p.add_argument("--threads", type=int,
+                   help="torch threads of the training (default: the study's; on a machine "
+                        "busy with other work 1 can be many times faster than 2); not in any "
+                        "fingerprint")
     p.add_argument("--retrain-changed", action="store_true",
                    help="train again the arms whose config changed since they were trained "
                         "(the old ones move to <out>/retired/, nothing is deleted)")
@@ -119,7 +123,7 @@ def _run(args, ref: str) -> int:
         open_run_folder(study, out)  # refuse another study's folder before detaching
         argv = ["study", "run", ref, "--budget", repr(args.budget), "--out", str(out)]
         for flag, value in (("--data", args.data), ("--workers", args.workers),
-                            ("--configs", args.configs)):
+                            ("--threads", args.threads), ("--configs", args.configs)):
             if value is not None:
                 argv += [flag, str(value)]
         if args.retrain_changed:
@@ -130,7 +134,8 @@ def _run(args, ref: str) -> int:
         return 0
     try:
         run_study(study, out, data_dir=args.data, retrain_changed=args.retrain_changed,
-                  workers=args.workers, progress=args.progress or sys.stderr.isatty())
+                  workers=args.workers, threads=args.threads,
+                  progress=args.progress or sys.stderr.isatty())
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated): logged in study.log
         print(f"study {study.name} stopped; run the same command again to continue it "
               f"(finished arms are kept)", file=sys.stderr)

@@ -326,10 +326,11 @@ def _retire(path: Path, out: Path, label: str) -> Path:
 # --------------------------------------------------------------------------------- run
 def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
               retrain_changed: bool = False, workers: int | None = None,
-              progress: bool = False, echo: bool = True) -> dict:
+              threads: int | None = None, progress: bool = False, echo: bool = True) -> dict:
     """Run (or continue) ``study`` in ``out``; returns the results (also ``results.json``).
 
-    ``workers`` overrides the study's recording and evaluation processes; ``progress`` shows
+    ``workers`` overrides the study's recording and evaluation processes, ``threads`` the
+    training's torch threads (neither is in a fingerprint); ``progress`` shows
     the recorders', the training's and the evaluation's progress bars; ``echo`` prints the
     progress lines (they always go to ``study.log``). ConfigError, before anything runs, for
     a run folder of another format or study, or for arms trained under another config
@@ -368,7 +369,8 @@ def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
                     f"({s.done['finished']}), skipped")
                 continue
             try:
-                s.done = _run_arm(study, s, len(states), out, paths, workers, log, progress)
+                s.done = _run_arm(study, s, len(states), out, paths, workers, threads, log,
+                                  progress)
             except BaseException as exc:
                 log(f"arm {s.index + 1}/{len(states)} {s.arm.name!r}: stopped "
                     f"({type(exc).__name__}: {exc}); rerun the study to continue it")
@@ -394,7 +396,7 @@ def _record_needed(study: StudyConfig, todo: list[ArmState], data_dir: Path, wor
 
 
 def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict[str, Path],
-             workers: int, log: StudyLog, progress: bool) -> dict:
+             workers: int, threads: int | None, log: StudyLog, progress: bool) -> dict:
     from xembody.train import checkpoint as ckpt
     from xembody.train.config import TrainConfig
 
@@ -413,7 +415,7 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
         write_json_atomic(folder / ARM_FILE, saved)
     steps = s.material["train"]["steps"]
     if s.status == "train":
-        config_path = _write_configs(study, s.arm, folder, paths)
+        config_path = _write_configs(study, s.arm, folder, paths, threads)
         config = TrainConfig.from_file(config_path)
         reached = _last_step(run)
         if reached is None or reached < steps:
@@ -443,7 +445,7 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
 
     from xembody.eval.run import evaluate
 
-    threads = torch.get_num_threads()  # one worker evaluates in this process, on one thread
+    before = torch.get_num_threads()  # one worker evaluates in this process, on one thread
     try:
         result = evaluate(tasks, study.eval.agent_spec(str(checkpoint)), episodes,
                           workers=workers, seed_start=study.eval.seed_start,
@@ -454,7 +456,7 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
             stage(f"embedding analysis on {', '.join(study.embedding.datasets)}")
             embedding = _embedding(study, checkpoint, out, paths)
     finally:
-        torch.set_num_threads(threads)  # the next arm trains as the first did
+        torch.set_num_threads(before)  # the next arm trains as the first did
     eval_seconds = time.perf_counter() - t0
     sessions = saved.get("sessions", [])
     done = {"arm": s.arm.name, "fingerprint": s.fingerprint,
@@ -472,9 +474,10 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
     return done
 
 
-def _write_configs(study: StudyConfig, arm: Arm, folder: Path, paths: dict[str, Path]) -> Path:
+def _write_configs(study: StudyConfig, arm: Arm, folder: Path, paths: dict[str, Path],
+                   threads: int | None = None) -> Path:
     """``configs/mixture.yaml`` and ``configs/train.yaml`` of the arm (``xembody train
-    --config`` reads them as they are)."""
+    --config`` reads them as they are); ``threads`` overrides the training's."""
     configs = folder / "configs"
     configs.mkdir(parents=True, exist_ok=True)
     mixture = arm.mixture(study.recordings, {n: str(paths[n].resolve()) for n in arm.datasets})
@@ -482,6 +485,8 @@ def _write_configs(study: StudyConfig, arm: Arm, folder: Path, paths: dict[str, 
         tmp.write_text(yaml.safe_dump(mixture, sort_keys=False))
     train = to_dict(study.arm_train(arm, out_dir=str((folder / "run").resolve())))
     train.pop("base_dir")
+    if threads is not None:
+        train["threads"] = threads
     path = configs / "train.yaml"
     with atomic_path(path) as tmp:
         tmp.write_text(yaml.safe_dump(train, sort_keys=False))
