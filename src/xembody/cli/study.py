@@ -24,7 +24,7 @@ runs/studies/NAME-budgetF): --budget 0.01 checks a study in minutes. See docs/st
 EPILOG = """\
 examples:
   xembody study list
-  xembody study smoke                                  # two tiny arms, about a minute
+  xembody study smoke                                  # two tiny arms, under a minute
   xembody study nav_helps_manip --budget 0.01          # a smoke version of a real study
   xembody study nav_helps_manip --detach               # hours, in the background
   tail -f runs/studies/nav_helps_manip/study.log"""
