@@ -77,6 +77,10 @@ def run_loop(args, variant: dict) -> dict:
         real = loop.make_loader
 
         def one_batch_loader(mixture, batch_size, **kwargs):
+            # Only the training stream repeats: validation (after the last step) also calls
+            # loop.make_loader and iterates its loader to the end; an endless one hung it.
+            if kwargs.get("split", "train") != "train":
+                return real(mixture, batch_size, **kwargs)
             loader, sampler = real(mixture, batch_size, **{**kwargs, "num_workers": 0})
             batch = next(iter(loader))
 
@@ -206,6 +210,8 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true",
                         help="also run the cached loop and the model-only step with torch.compile")
     parser.add_argument("--only", nargs="+", help="run only the variants whose name has one of these")
+    parser.add_argument("--timeout", type=float, default=1800,
+                        help="seconds a variant may run before it counts as failed")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/train_loop.json")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--config", type=Path, help=argparse.SUPPRESS)
@@ -237,7 +243,15 @@ def main() -> None:
                    "--steps", str(args.steps), "--warmup", str(args.warmup)]
             if args.profile and variant["kind"] != "model":
                 cmd.append("--profile")
-            done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+            try:
+                done = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                                      timeout=args.timeout)
+            except subprocess.TimeoutExpired as exc:
+                tail = (exc.stderr or b"")[-3000:]
+                tail = tail.decode(errors="replace") if isinstance(tail, bytes) else tail
+                print(f"{variant['name']}: no result within --timeout {args.timeout:.0f} s\n{tail}",
+                      flush=True)
+                continue
             lines = [x for x in done.stdout.splitlines() if x.startswith("RESULT ")]
             if done.returncode != 0 or not lines:
                 print(f"{variant['name']}: failed\n{done.stderr[-3000:]}", flush=True)
