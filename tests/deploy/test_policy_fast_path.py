@@ -4,18 +4,26 @@ DDPM loop (``unet.forward`` + ``diffusers.DDPMScheduler.step``) with the same ge
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
 
-from xembody.deploy.policy import Policy
+from xembody.data.normalization import compute_stats
+from xembody.data.registry import get_spec
+from xembody.deploy.policy import Policy, TrainedDataset
+from xembody.models.config import get_preset
+from xembody.models.policy_model import PolicyModel
 
 ATOL = 1e-5  # measured ~1e-6 on actions; embedding and distance are bit-identical here
 
 
-def reference_predict(policy: Policy, obs: np.ndarray, goal: np.ndarray, samples: int, seed: int):
-    """The pre-fast-path predict, written out: no_grad, reference sampler."""
-    model = policy.model
+def reference_predict(policy: Policy, obs: np.ndarray, goal: np.ndarray, samples: int, seed: int,
+                      model: PolicyModel | None = None):
+    """The pre-fast-path predict, written out: no_grad, reference sampler (and ``model``, e.g.
+    one without the inference rewrites of its encoders, in place of the policy's)."""
+    model = model or policy.model
     with torch.no_grad():
         o = torch.from_numpy(np.stack([policy.preprocess(h) for h in obs]))
         g = torch.from_numpy(policy.preprocess(goal))
@@ -38,3 +46,27 @@ def test_predict_equals_the_reference_path_for_a_fixed_seed(tiny_checkpoint, bat
     assert np.abs(out.actions - actions).max() < ATOL
     assert np.abs(out.distance - distance).max() < ATOL
     assert np.abs(out.embedding - z).max() < ATOL
+
+
+@pytest.mark.parametrize("preset", ["cpu-small", "paper-27m"])
+def test_predict_at_batch_1_equals_the_unprepared_reference_model(preset):
+    # What benchmarks/inference.py times: batch 1, one sample, 10 denoising steps, camera-size
+    # frames. The reference is the model as training built it (no encoder rewrites: swish,
+    # folded paddings, 1x1 convs as GEMMs) run through unet.forward + DDPMScheduler.step.
+    torch.manual_seed(0)
+    model = PolicyModel(get_preset(preset)).eval()
+    reference = copy.deepcopy(model)
+    stats = compute_stats("bridge", [np.random.default_rng(0).normal(0, 0.01, (100, 7))])
+    policy = Policy(model, {"bridge": TrainedDataset(0, get_spec("bridge"), stats)},
+                    torch.device("cpu"))
+    c = policy.config
+    assert c.diffusion_iters == 10
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 256, (1, c.num_frames, 480, 640, 3), dtype=np.uint8)
+    goal = rng.integers(0, 256, (1, 480, 640, 3), dtype=np.uint8)
+    for _ in range(2):  # the second call runs on the cached denoiser workspace
+        out = policy.predict(obs, goal, dataset="bridge", num_samples=1, seed=0)
+        actions, distance, z = reference_predict(policy, obs, goal, 1, seed=0, model=reference)
+        assert np.abs(out.embedding - z).max() < ATOL * max(1.0, np.abs(z).max())
+        assert np.abs(out.distance - distance).max() < ATOL * max(1.0, np.abs(distance).max())
+        assert np.abs(out.actions - actions).max() < ATOL

@@ -31,21 +31,30 @@ def test_ddpm_step_is_bit_identical_to_diffusers_and_draws_the_same_noise(tiny):
         assert torch.equal(torch.rand(4, generator=g_ref), torch.rand(4, generator=g_new))
 
 
-@pytest.mark.parametrize("chunk,dims,kernel,film_scale", [
+UNET_SHAPES = [
     (8, (64, 128), 3, True),          # cpu-tiny
     (8, (64, 128, 256), 3, True),     # cpu-small / paper-27m shape
     (8, (16, 32, 64, 128), 3, True),  # length 1 at the bottom
     (5, (16, 32, 64), 3, True),       # padded to 8 and cropped
     (8, (16, 32), 5, False),          # shift-only FiLM, wider kernel
-])
-@pytest.mark.parametrize("rows", [1, 3])
-def test_unet_plan_equals_forward_at_every_step(chunk, dims, kernel, film_scale, rows):
-    torch.manual_seed(0)
+    (8, (16,), 1, True),              # no halving, 1-wide kernel
+]
+
+
+def _perturbed_unet(dims, kernel, film_scale) -> ConditionalUnet1D:
     unet = ConditionalUnet1D(7, 12, dims, kernel=kernel, groups=8 if dims[0] >= 64 else 4,
                              step_dim=16, film_scale=film_scale)
     with torch.no_grad():  # non-zero biases everywhere, so a dropped bias would show
         for p in unet.parameters():
             p.add_(0.1 * torch.randn_like(p))
+    return unet
+
+
+@pytest.mark.parametrize("chunk,dims,kernel,film_scale", UNET_SHAPES)
+@pytest.mark.parametrize("rows", [1, 3])
+def test_unet_plan_equals_forward_at_every_step(chunk, dims, kernel, film_scale, rows):
+    torch.manual_seed(0)
+    unet = _perturbed_unet(dims, kernel, film_scale)
     cond = unet.condition(torch.randn(rows, 12))
     timesteps = torch.arange(9, -1, -1)
     plan = unet.plan(cond, timesteps)
@@ -56,6 +65,70 @@ def test_unet_plan_equals_forward_at_every_step(chunk, dims, kernel, film_scale,
             got = plan(x, i)
             assert got.shape == want.shape == (rows, chunk, 7)
             assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
+
+
+@pytest.mark.parametrize("chunk,dims,kernel,film_scale", UNET_SHAPES)
+@pytest.mark.parametrize("rows,repeats", [(1, 1), (3, 1), (2, 3)])
+@pytest.mark.parametrize("mode", ["inference_mode", "no_grad"])
+def test_denoiser_workspace_equals_forward_at_every_step(chunk, dims, kernel, film_scale, rows,
+                                                         repeats, mode):
+    # The workspace route (preallocated buffers, FiLM of all blocks in one GEMM) against the
+    # training forward, for z rows each used `repeats` times.
+    torch.manual_seed(0)
+    unet = _perturbed_unet(dims, kernel, film_scale)
+    z = torch.randn(rows, 12)
+    timesteps = torch.arange(9, -1, -1)
+    x = torch.randn(rows * repeats, chunk, 7)
+    with getattr(torch, mode)():
+        cond = unet.condition(z).repeat_interleave(repeats)
+        for call in range(2):  # the second call reuses the cached workspace
+            with unet.workspace(z, repeats, timesteps, chunk) as ws:
+                for i, t in enumerate(timesteps):
+                    want = unet(x, t, cond)
+                    got = ws(x, i)
+                    assert got.shape == want.shape == (rows * repeats, chunk, 7)
+                    tol = ATOL * max(1.0, want.abs().max().item())
+                    assert (got - want).abs().max() < tol, (call, i)
+
+
+def test_denoiser_workspace_follows_weight_changes():
+    # The cached FiLM weights and buffers are rebuilt after an in-place change (an optimizer
+    # step, load_state_dict) and after the parameters move (a new storage).
+    torch.manual_seed(0)
+    unet = _perturbed_unet((16, 32, 64), 3, True)
+    z, x, timesteps = torch.randn(2, 12), torch.randn(2, 8, 7), torch.arange(9, -1, -1)
+
+    def both():
+        with torch.no_grad(), unet.workspace(z, 1, timesteps, 8) as ws:
+            return ws(x, 4), unet(x, timesteps[4], z)
+
+    before, _ = both()
+    with torch.no_grad():
+        for p in unet.parameters():
+            p.mul_(1.1)
+    got, want = both()
+    assert (got - before).abs().max() > 1e-3  # it changed at all
+    assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
+    unet.load_state_dict({k: v * 0.9 for k, v in unet.state_dict().items()})
+    got, want = both()
+    assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
+    unet.double()  # new parameter tensors
+    z, x = z.double(), x.double()
+    got, want = both()
+    assert got.dtype == torch.float64
+    assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
+
+
+def test_denoiser_workspace_refuses_autograd_and_is_not_copied():
+    unet = _perturbed_unet((16, 32), 3, True)
+    z, timesteps = torch.randn(1, 12), torch.arange(9, -1, -1)
+    with pytest.raises(RuntimeError, match="autograd"), unet.workspace(z, 1, timesteps, 8):
+        pass
+    with torch.no_grad(), unet.workspace(z, 1, timesteps, 8):
+        pass
+    assert unet._workspaces
+    assert not copy.deepcopy(unet)._workspaces
+    assert unet.state_dict().keys() == copy.deepcopy(unet).state_dict().keys()
 
 
 @pytest.mark.parametrize("preset", ["cpu-tiny", "cpu-small"])

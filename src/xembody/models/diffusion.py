@@ -8,8 +8,9 @@ Sampling runs the scheduler's arithmetic itself: :class:`DDPMStep` reads every c
 of ``DDPMScheduler.step`` from the scheduler once and applies the same float32 operations in
 the same order, drawing the same noise from the generator at the same point, so it returns
 what ``scheduler.step`` returns (bit for bit on CPU, tested) without its per-call Python cost.
-The denoiser calls go through :meth:`ConditionalUnet1D.plan`. ``sample(..., impl="reference")``
-keeps the original loop (``unet.forward`` + ``scheduler.step``) for tests and benchmarks.
+The denoiser calls go through :meth:`ConditionalUnet1D.workspace` without autograd, else
+:meth:`ConditionalUnet1D.plan`. ``sample(..., impl="reference")`` keeps the original loop
+(``unet.forward`` + ``scheduler.step``) for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -146,22 +147,30 @@ class DiffusionHead(nn.Module):
         ``generator`` in the same order by every ``impl`` (the initial [B*S, K, A], then one
         draw per step t > 0), so all three return the same actions within float rounding:
 
-        - ``fast``: :meth:`ConditionalUnet1D.plan` (FiLM of all steps at once, GEMM convs)
-          and :class:`DDPMStep`;
+        - ``fast``: :class:`DDPMStep` with :meth:`ConditionalUnet1D.workspace` (preallocated
+          buffers, in-place layers) when autograd and autocast are off, else with
+          :meth:`ConditionalUnet1D.plan` (FiLM of all steps at once, GEMM convs);
         - ``unet-plan``: the plan with ``scheduler.step`` (an ablation);
         - ``reference``: ``unet.forward`` with the conditioning computed once, and
           ``scheduler.step``: the original loop.
         """
+        if impl not in ("fast", "unet-plan", "reference"):
+            raise ValueError(f"impl: expected 'fast', 'unet-plan' or 'reference', got {impl!r}")
         b = z.shape[0]
-        cond = self.unet.condition(z).repeat_interleave(num_samples)
         x = torch.randn((b * num_samples, self.chunk, self.action_dim), generator=generator,
                         device=z.device, dtype=z.dtype)
         timesteps = self.scheduler.timesteps
+        if impl == "fast" and self.unet.workspace_applies(z):
+            with self.unet.workspace(z, num_samples, timesteps, self.chunk) as denoise:
+                for i, step in enumerate(self.ddpm_steps):
+                    x = step(denoise(x, i), x, generator)
+            return x.view(b, num_samples, self.chunk, self.action_dim)
+        cond = self.unet.condition(z).repeat_interleave(num_samples)
         if impl == "reference":
             for t in timesteps:
                 eps = self.unet(x, t, cond)
                 x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
-        elif impl in ("fast", "unet-plan"):
+        else:
             plan = self.unet.plan(cond, timesteps)
             for i, (t, step) in enumerate(zip(timesteps, self.ddpm_steps)):
                 eps = plan(x, i)
@@ -169,6 +178,4 @@ class DiffusionHead(nn.Module):
                     x = step(eps, x, generator)
                 else:
                     x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
-        else:
-            raise ValueError(f"impl: expected 'fast', 'unet-plan' or 'reference', got {impl!r}")
         return x.view(b, num_samples, self.chunk, self.action_dim)

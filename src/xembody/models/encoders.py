@@ -186,6 +186,46 @@ class ImageEncoder(nn.Module):
         return self.proj(self.trunk(x))
 
 
+class PointwiseConv2d(nn.Module):
+    """A 1x1, stride-1, ungrouped Conv2d as one GEMM with the pixels as the tall operand:
+    [N*H*W, C] @ [C, O] on the channels-last activations (views both ways, no copy).
+
+    At batch 1 and one intra-op thread, PyTorch sends such convs to its native
+    ``slow_conv2d`` (weight-first GEMM over the few pixels of the late stages, e.g. 3x3 or
+    6x6: several times slower); with more threads, to oneDNN. Holds the conv's own weight
+    and bias parameters, so the state dict is unchanged.
+    """
+
+    def __init__(self, conv: nn.Conv2d):
+        super().__init__()
+        self.weight = conv.weight
+        self.bias = conv.bias
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, c, h, w = x.shape
+        rows = x.permute(0, 2, 3, 1).reshape(n * h * w, c)  # a view for channels-last x
+        weight = self.weight.view(self.weight.shape[0], c).t()
+        out = rows @ weight if self.bias is None else torch.addmm(self.bias, rows, weight)
+        return out.view(n, h, w, -1).permute(0, 3, 1, 2)
+
+
+def _is_pointwise(conv: nn.Module) -> bool:
+    return (isinstance(conv, nn.Conv2d) and conv.kernel_size == (1, 1)
+            and tuple(conv.stride) == (1, 1) and tuple(conv.dilation) == (1, 1)
+            and conv.groups == 1 and conv.padding in ((0, 0), "valid")
+            and conv.padding_mode == "zeros"
+            and isinstance(getattr(conv, "static_padding", nn.Identity()), nn.Identity)
+            and type(conv).forward in (nn.Conv2d.forward, _static_same_forward()))
+
+
+def _static_same_forward():
+    try:
+        from efficientnet_pytorch.utils import Conv2dStaticSamePadding
+    except ImportError:
+        return None
+    return Conv2dStaticSamePadding.forward
+
+
 def prepare_for_inference(module: nn.Module) -> nn.Module:
     """Make the EfficientNet trunks inside ``module`` cheaper to run, in place; same outputs
     within float rounding (tests/models/test_fast_sampling.py). Returns ``module``.
@@ -193,7 +233,9 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
     - efficientnet-pytorch's swish (``x * sigmoid(x)``: a custom autograd Function with two
       kernels and a temporary) becomes ``nn.SiLU``, one fused kernel;
     - a symmetric static "same" padding (an explicit ``ZeroPad2d``: a fill and a copy of the
-      whole activation before each conv) becomes the conv's own zero padding.
+      whole activation before each conv) becomes the conv's own zero padding;
+    - every 1x1 conv (the expansion, projection and squeeze-excitation convs; about half the
+      trunk's time at batch 1 with one thread) becomes a :class:`PointwiseConv2d`.
 
     For deployment only (``Policy`` calls it): training keeps the original modules, so
     training numerics do not change. The parameters and the state dict are unchanged.
@@ -211,4 +253,10 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
             if left == right and top == bottom and sub.padding == (0, 0):
                 sub.padding = (top, left)
                 sub.static_padding = nn.Identity()
+    for sub in list(module.modules()):
+        if isinstance(sub, EfficientNetTrunk):
+            for parent in list(sub.modules()):
+                for name, child in list(parent.named_children()):
+                    if _is_pointwise(child):
+                        setattr(parent, name, PointwiseConv2d(child))
     return module

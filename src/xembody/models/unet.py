@@ -13,16 +13,30 @@ computed for every denoising step at once. At batch 1 the chunk is only 8 steps 
 ``F.conv1d`` (``slow_conv2d``: a thin ``[O, C*k] @ [C*k, L]`` GEMM, about 5x slower for these
 shapes on CPU) and per-module Python overhead dominated the denoiser's cost (docs/deploy.md,
 "What predict costs"). Training keeps using :meth:`ConditionalUnet1D.forward`.
+
+Without autograd (``Policy.predict``, validation) the sampler takes a third route over the
+same GEMMs, :meth:`ConditionalUnet1D.workspace`: every activation lives in a zero-padded
+buffer allocated once and reused across steps and calls, each GEMM, GroupNorm + Mish and FiLM
+writes the next layer's input in place (``out=``), and the FiLM of all blocks comes from one
+GEMM per call. At batch 1 the GEMMs read ~9 MB of weights per step (cpu-small), which is the
+floor; the workspace cuts the ~300 tensor operations around them per step to ~110.
+:class:`CompiledDenoiser` runs the GEMM route through ``torch.compile`` (measured: no gain
+worth its compile time on a 2-core CPU, docs/deploy.md).
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+log = logging.getLogger(__name__)
 
 
 class SinusoidalStepEmbedding(nn.Module):
@@ -129,11 +143,62 @@ class ConditionalUnet1D(nn.Module):
         self.out = nn.Sequential(ConvNormMish(dims[0], dims[0], kernel, groups),
                                  nn.Conv1d(dims[0], action_dim, 1))
         self.blocks = [m for m in self.modules() if isinstance(m, FiLMResidualBlock)]
+        # (chunk, timesteps, device, dtype, inference mode) -> [weights stamp, _PackedUnet,
+        # {rows: free DenoiserWorkspaces}]: see workspace().
+        self._workspaces: dict[tuple, list] = {}
 
     def condition(self, z: torch.Tensor) -> UnetConditioning:
         """The ``z`` part of the FiLM inputs for z float [N, cond_dim]; reuse it across steps."""
         z = F.mish(z)
         return UnetConditioning([b.film_z(z) for b in self.blocks])
+
+    @staticmethod
+    def workspace_applies(z: torch.Tensor) -> bool:
+        """Whether :meth:`workspace` may run here: autograd and autocast off."""
+        return not torch.is_grad_enabled() and not torch.is_autocast_enabled(z.device.type)
+
+    @contextlib.contextmanager
+    def workspace(self, z: torch.Tensor, repeats: int, timesteps: torch.Tensor,
+                  chunk: int) -> Iterator[DenoiserWorkspace]:
+        """A :class:`DenoiserWorkspace` for N = B * ``repeats`` rows of z float [B, cond_dim]
+        (each z row ``repeats`` times), the step sequence ``timesteps`` and chunks of
+        ``chunk``: ``ws(sample, i)`` equals ``self(sample, timesteps[i], cond)`` within float
+        rounding. Only where :meth:`workspace_applies`.
+
+        Workspaces and the rearranged FiLM weights are kept between calls (one per caller at
+        a time) and rebuilt when a parameter changed (its version counter or storage).
+        """
+        if not self.workspace_applies(z):
+            raise RuntimeError("workspace: needs autograd and autocast off")
+        key = (chunk, tuple(int(t) for t in timesteps), z.device, z.dtype,
+               torch.is_inference_mode_enabled())
+        stamp = self._weights_stamp()
+        entry = self._workspaces.get(key)
+        if entry is None or stamp is None or entry[0] != stamp:
+            entry = [stamp, _PackedUnet.of(self, timesteps, chunk), {}]
+            if stamp is not None:
+                self._workspaces[key] = entry
+        n = z.shape[0] * repeats
+        free = entry[2].setdefault(n, [])
+        ws = free.pop() if free else DenoiserWorkspace(entry[1], n, z)
+        ws.set_condition(z, repeats)
+        try:
+            yield ws
+        finally:
+            free.append(ws)
+
+    def _weights_stamp(self) -> tuple | None:
+        """Where every parameter lives and how often it was changed in place; None when
+        that cannot be told (parameters made in inference mode keep no version)."""
+        try:
+            return tuple((p.data_ptr(), p._version) for p in self.parameters())
+        except RuntimeError:
+            return None
+
+    def __getstate__(self):
+        state = super().__getstate__().copy()
+        state["_workspaces"] = {}  # buffers and views: rebuilt on use, never copied or pickled
+        return state
 
     def forward(self, sample: torch.Tensor, timestep: torch.Tensor | int,
                 cond: torch.Tensor | UnetConditioning) -> torch.Tensor:
@@ -159,123 +224,161 @@ class ConditionalUnet1D(nn.Module):
             x = upsample(second(first(x, next(film)), next(film)))
         return self.out(x)[:, :, :k].transpose(1, 2)
 
-    def plan(self, cond: UnetConditioning, timesteps: torch.Tensor) -> UnetPlan:
+    def plan(self, cond: UnetConditioning, timesteps: torch.Tensor,
+             denoiser: CompiledDenoiser | None = None) -> UnetPlan:
         """The denoiser for a fixed conditioning and step sequence, for inference.
 
         cond: from :meth:`condition` for N rows; timesteps: int [T], the steps in the order
         they will be called. ``plan(...)(sample, i)`` equals ``self(sample, timesteps[i],
-        cond)`` within float rounding (tests/models/test_fast_sampling.py).
+        cond)`` within float rounding (tests/models/test_fast_sampling.py). ``denoiser``: a
+        :class:`CompiledDenoiser` of this U-Net to run instead of the eager GEMM route.
         """
-        return UnetPlan(self, cond, timesteps)
+        return UnetPlan(self, cond, timesteps, denoiser)
 
 
-def _conv_rows(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, kernel: int,
-               stride: int, padding: int) -> torch.Tensor:
-    """Conv1d as one im2col GEMM: x float [N, C, L] (any strides), weight [C*kernel, O] (a
-    view of the Conv1d weight, index c*kernel + tap) -> rows float [N, L_out, O].
+def _conv_rows(x: torch.Tensor, conv: _ConvGemm) -> torch.Tensor:
+    """Conv1d as one im2col GEMM: x float [N, C, L] (any strides) -> rows float [N, L_out, O].
 
     The activations are the tall operand: at L = 1..8 this is several times faster than
     ``F.conv1d``, whose GEMM puts the weight first and the short length last.
     """
     n = x.shape[0]
-    if padding:
-        x = F.pad(x, (padding, padding))
-    cols = x.unfold(2, kernel, stride)  # [N, C, L_out, kernel], a view
+    if conv.padding:
+        x = F.pad(x, (conv.padding, conv.padding))
+    cols = x.unfold(2, conv.kernel, conv.stride)  # [N, C, L_out, kernel], a view
     lout = cols.shape[2]
-    cols = cols.permute(0, 2, 1, 3).reshape(n * lout, weight.shape[0])
-    out = cols @ weight if bias is None else torch.addmm(bias, cols, weight)
+    cols = cols.permute(0, 2, 1, 3).reshape(n * lout, conv.weight.shape[0])
+    out = cols @ conv.weight if conv.bias is None else torch.addmm(conv.bias, cols, conv.weight)
     return out.view(n, lout, -1)
 
 
-class _ConvNormMishPlan:
+@dataclass
+class _ConvGemm:
+    """A Conv1d as a GEMM: ``weight`` [C*kernel, O] (index c*kernel + tap; a view of the
+    Conv1d weight where the layout allows), ``bias`` [O] or None."""
+
+    weight: torch.Tensor
+    bias: torch.Tensor | None
+    kernel: int
+    stride: int
+    padding: int
+
+    @classmethod
+    def of(cls, conv: nn.Conv1d) -> _ConvGemm:
+        return cls(conv.weight.flatten(1).t(), conv.bias, conv.kernel_size[0], conv.stride[0],
+                   conv.padding[0])
+
+    @classmethod
+    def of_upsample(cls, conv: nn.ConvTranspose1d) -> _ConvGemm:
+        """ConvTranspose1d(c, o, 4, stride 2, padding 1) as a [C*3, 2*O] GEMM over a
+        length-3 window (see :func:`_upsample`).
+
+        Output position j = 2i - 1 + tap: even outputs 2m take taps 3 and 1 of inputs m-1
+        and m, odd outputs 2m+1 take taps 2 and 0 of inputs m and m+1. So a length-3 window
+        over the input (m-1, m, m+1) times this weight gives both phases of output m at once.
+        """
+        assert conv.kernel_size == (4,) and conv.stride == (2,) and conv.padding == (1,)
+        w = conv.weight  # [C, O, 4]
+        zero = torch.zeros_like(w[:, :, 0])
+        # [C, 3 (window), 2 (phase), O]
+        combined = torch.stack([torch.stack([w[:, :, 3], zero], 1),
+                                torch.stack([w[:, :, 1], w[:, :, 2]], 1),
+                                torch.stack([zero, w[:, :, 0]], 1)], 1)
+        bias = None if conv.bias is None else torch.cat([conv.bias, conv.bias])
+        return cls(combined.flatten(0, 1).flatten(1), bias, 3, 1, 1)
+
+
+@dataclass
+class _ConvNormMishGemm:
     """ConvNormMish on [N, C, L] -> [N, O, L] through :func:`_conv_rows`."""
 
-    def __init__(self, layer: ConvNormMish):
-        conv, norm = layer[0], layer[1]
-        assert isinstance(conv, nn.Conv1d) and isinstance(norm, nn.GroupNorm)
-        self.weight = conv.weight.flatten(1).t()
-        self.bias = conv.bias
-        self.kernel, self.padding = conv.kernel_size[0], conv.padding[0]
-        self.norm = norm
+    conv: _ConvGemm
+    norm: nn.GroupNorm
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        y = _conv_rows(x, self.weight, self.bias, self.kernel, 1, self.padding)
+        y = _conv_rows(x, self.conv)
         n = self.norm
         return F.mish(F.group_norm(y.transpose(1, 2), n.num_groups, n.weight, n.bias, n.eps))
 
 
-class _BlockPlan:
-    """FiLMResidualBlock for inference: FiLM of every step precomputed, [N, cin, L] -> [N, cout, L].
+def _conv_norm_mish(layer: nn.Module) -> _ConvNormMishGemm:
+    conv, norm = layer[0], layer[1]
+    assert isinstance(conv, nn.Conv1d) and isinstance(norm, nn.GroupNorm)
+    return _ConvNormMishGemm(_ConvGemm.of(conv), norm)
 
-    ``scale1[i]`` float [N, cout, 1] is ``1 + scale`` of step i (None without FiLM scale);
-    ``shift[i]`` float [N, cout, 1].
-    """
 
-    def __init__(self, block: FiLMResidualBlock, z_term: torch.Tensor, step: torch.Tensor):
-        self.conv1 = _ConvNormMishPlan(block.conv1)
-        self.conv2 = _ConvNormMishPlan(block.conv2)
-        # [T, N, width]: the z part (once per observation) plus the step part of every step.
-        film = (z_term.unsqueeze(0) + block.film_step(step).unsqueeze(1)).unsqueeze(-1)
-        self.scale1: tuple[torch.Tensor, ...] | None = None
-        if block.film_scale:
-            scale, shift = film.chunk(2, dim=2)
-            self.scale1 = (1 + scale).unbind(0)
-            self.shift = shift.unbind(0)
-        else:
-            self.shift = film.unbind(0)
-        self.skip: tuple[torch.Tensor, torch.Tensor | None] | None = None
-        if isinstance(block.skip, nn.Conv1d):
-            self.skip = (block.skip.weight.flatten(1).t(), block.skip.bias)
+@dataclass
+class _BlockGemm:
+    """FiLMResidualBlock for inference, [N, cin, L] -> [N, cout, L], with its FiLM given:
+    ``scale1`` float [N, cout, 1] (``1 + scale``; None without FiLM scale), ``shift``
+    [N, cout, 1]."""
 
-    def __call__(self, x: torch.Tensor, i: int) -> torch.Tensor:
+    conv1: _ConvNormMishGemm
+    conv2: _ConvNormMishGemm
+    skip: _ConvGemm | None
+
+    @classmethod
+    def of(cls, block: FiLMResidualBlock) -> _BlockGemm:
+        skip = _ConvGemm.of(block.skip) if isinstance(block.skip, nn.Conv1d) else None
+        return cls(_conv_norm_mish(block.conv1), _conv_norm_mish(block.conv2), skip)
+
+    def __call__(self, x: torch.Tensor, scale1: torch.Tensor | None,
+                 shift: torch.Tensor) -> torch.Tensor:
         h = self.conv1(x)
-        if self.scale1 is not None:
-            h = torch.addcmul(self.shift[i], h, self.scale1[i])
-        else:
-            h = h + self.shift[i]
+        h = h + shift if scale1 is None else torch.addcmul(shift, h, scale1)
         h = self.conv2(h)
         if self.skip is None:
             return h + x
-        n, c, length = x.shape
-        weight, bias = self.skip
-        rows = x.transpose(1, 2).reshape(n * length, c)
-        skip = rows @ weight if bias is None else torch.addmm(bias, rows, weight)
-        return h + skip.view(n, length, -1).transpose(1, 2)
+        return h + _conv_rows(x, self.skip).transpose(1, 2)
 
 
-def _downsample_plan(conv: nn.Module):
-    """Conv1d(c, c, 3, stride 2, padding 1) [N, C, L] -> [N, C, L/2], or None for Identity."""
-    if not isinstance(conv, nn.Conv1d):
-        return None
-    weight, bias = conv.weight.flatten(1).t(), conv.bias
-    k, s, p = conv.kernel_size[0], conv.stride[0], conv.padding[0]
-    return lambda x: _conv_rows(x, weight, bias, k, s, p).transpose(1, 2)
+def _upsample(x: torch.Tensor, conv: _ConvGemm) -> torch.Tensor:
+    """[N, C, L] -> [N, O, 2L] through :meth:`_ConvGemm.of_upsample`'s weight."""
+    n, _, length = x.shape
+    rows = _conv_rows(x, conv)  # [N, L, 2*O]: (phase, o) per input m
+    return rows.view(n, 2 * length, -1).transpose(1, 2)
 
 
-def _upsample_plan(conv: nn.ConvTranspose1d):
-    """ConvTranspose1d(c, o, 4, stride 2, padding 1) [N, C, L] -> [N, O, 2L] as one GEMM.
+class UnetGemms:
+    """The weights of a :class:`ConditionalUnet1D` arranged for the GEMM route, and that
+    route: ``gemms(sample, scale1s, shifts)`` -> predicted noise float [N, K, A] for sample
+    float [N, K, A] and every FiLM block's ``1 + scale`` (None each without FiLM scale) and
+    shift, float [N, width, 1], in forward order (what :class:`UnetPlan` holds per step).
 
-    Output position j = 2i - 1 + tap: even outputs 2m take taps 3 and 1 of inputs m-1 and m,
-    odd outputs 2m+1 take taps 2 and 0 of inputs m and m+1. So a length-3 window over the
-    input (m-1, m, m+1) times a [C*3, 2*O] weight gives both phases of output m at once.
+    Holds views of the module's weights (the upsampling weights are rearranged copies):
+    build new ones after the weights change. Plain tensor code, so ``torch.compile`` traces
+    it (:class:`CompiledDenoiser` builds it inside the compiled region).
     """
-    assert conv.kernel_size == (4,) and conv.stride == (2,) and conv.padding == (1,)
-    w = conv.weight  # [C, O, 4]
-    c, o, _ = w.shape
-    combined = w.new_zeros(c, 3, 2, o)
-    combined[:, 0, 0] = w[:, :, 3]
-    combined[:, 1, 0] = w[:, :, 1]
-    combined[:, 1, 1] = w[:, :, 2]
-    combined[:, 2, 1] = w[:, :, 0]
-    combined = combined.view(c * 3, 2 * o)
-    bias = None if conv.bias is None else torch.cat([conv.bias, conv.bias])
 
-    def run(x: torch.Tensor) -> torch.Tensor:
-        n, _, length = x.shape
-        rows = _conv_rows(x, combined, bias, 3, 1, 1)  # [N, L, 2*O]: (phase, o) per input m
-        return rows.view(n, 2 * length, o).transpose(1, 2)
+    def __init__(self, unet: ConditionalUnet1D):
+        blocks = iter([_BlockGemm.of(b) for b in unet.blocks])
+        self.unit = 2 ** unet.halvings
+        self.down = [(next(blocks), next(blocks),
+                      _ConvGemm.of(d) if isinstance(d, nn.Conv1d) else None)
+                     for _, _, d in unet.down]
+        self.mid = [next(blocks) for _ in unet.mid]
+        self.up = [(next(blocks), next(blocks), _ConvGemm.of_upsample(u)) for _, _, u in unet.up]
+        self.out_layer = _conv_norm_mish(unet.out[0])
+        self.final = _ConvGemm.of(unet.out[1])
 
-    return run
+    def __call__(self, sample: torch.Tensor, scale1s: list[torch.Tensor | None],
+                 shifts: list[torch.Tensor]) -> torch.Tensor:
+        k = sample.shape[1]
+        x = F.pad(sample.transpose(1, 2), (0, -k % self.unit))
+        films = iter(zip(scale1s, shifts))
+        skips = []
+        for first, second, downsample in self.down:
+            x = second(first(x, *next(films)), *next(films))
+            skips.append(x)
+            if downsample is not None:
+                x = _conv_rows(x, downsample).transpose(1, 2)
+        for b in self.mid:
+            x = b(x, *next(films))
+        for first, second, upsample in self.up:
+            x = torch.cat([x, skips.pop()], dim=1)
+            x = _upsample(second(first(x, *next(films)), *next(films)), upsample)
+        x = self.out_layer(x)
+        return _conv_rows(x, self.final)[:, :k]
 
 
 class UnetPlan:
@@ -283,34 +386,330 @@ class UnetPlan:
     :meth:`ConditionalUnet1D.plan`). ``plan(sample, i)``: sample float [N, K, A], i the index
     of the step in ``timesteps`` -> predicted noise float [N, K, A].
 
-    Holds views of the module's weights: build a new plan after the weights change.
+    The FiLM scale and shift of every block for every step are computed here, once; each
+    call runs :class:`UnetGemms` (or ``denoiser``, a :class:`CompiledDenoiser` of the same
+    U-Net) with step i's. Holds views of the module's weights: build a new plan after the
+    weights change.
     """
 
-    def __init__(self, unet: ConditionalUnet1D, cond: UnetConditioning, timesteps: torch.Tensor):
+    def __init__(self, unet: ConditionalUnet1D, cond: UnetConditioning, timesteps: torch.Tensor,
+                 denoiser: CompiledDenoiser | None = None):
         t = torch.as_tensor(timesteps, device=cond.terms[0].device).reshape(-1)
         step = F.mish(unet.step_embed(t))  # [T, step_dim]: every step's embedding at once
-        blocks = iter([_BlockPlan(b, term, step) for b, term in zip(unet.blocks, cond.terms)])
-        self.unit = 2 ** unet.halvings
-        self.down = [(next(blocks), next(blocks), _downsample_plan(d)) for _, _, d in unet.down]
-        self.mid = [next(blocks) for _ in unet.mid]
-        self.up = [(next(blocks), next(blocks), _upsample_plan(u)) for _, _, u in unet.up]
-        self.out_layer = _ConvNormMishPlan(unet.out[0])
-        final = unet.out[1]
-        self.out_weight, self.out_bias = final.weight.flatten(1).t(), final.bias
+        scales, shifts = [], []
+        for block, z_term in zip(unet.blocks, cond.terms):
+            # [T, N, width, 1]: the z part (once per observation) plus each step's part.
+            film = (z_term.unsqueeze(0) + block.film_step(step).unsqueeze(1)).unsqueeze(-1)
+            if block.film_scale:
+                scale, shift = film.chunk(2, dim=2)
+                scales.append((1 + scale).unbind(0))
+                shifts.append(shift.unbind(0))
+            else:
+                scales.append((None,) * len(t))
+                shifts.append(film.unbind(0))
+        self.scale1s = [list(s) for s in zip(*scales)]  # [step][block]
+        self.shifts = [list(s) for s in zip(*shifts)]
+        self.denoiser = denoiser if denoiser is not None else UnetGemms(unet)
+
+    def __call__(self, sample: torch.Tensor, i: int) -> torch.Tensor:
+        return self.denoiser(sample, self.scale1s[i], self.shifts[i])
+
+
+class _GemmsModule(nn.Module):
+    """:class:`UnetGemms` as a module over the U-Net's own parameters, for ``torch.compile``
+    (with inductor's freezing the rearranged weights become constants)."""
+
+    def __init__(self, unet: ConditionalUnet1D):
+        super().__init__()
+        self.unet = unet
+
+    def forward(self, sample: torch.Tensor, scale1s: list[torch.Tensor | None],
+                shifts: list[torch.Tensor]) -> torch.Tensor:
+        return UnetGemms(self.unet)(sample, scale1s, shifts)
+
+
+class CompiledDenoiser:
+    """:class:`UnetGemms` of a U-Net through ``torch.compile`` (inductor), for inference:
+    the same call, the same outputs within float rounding (tests/models/test_fast_sampling.py).
+
+    ``freezing`` (inductor's, on by default) folds the weights into the compiled code as
+    constants (prepacked GEMMs): build a new one after the weights change. Compiling takes
+    tens of seconds per input shape on a small CPU, on the first call with that shape. A
+    call that fails to compile or run (no C++ compiler, a backend error) logs a warning, and
+    this and every later call runs the eager :class:`UnetGemms`: ``failed`` says so.
+    """
+
+    def __init__(self, unet: ConditionalUnet1D, freezing: bool = True, **options):
+        self.eager = UnetGemms(unet)
+        self.module = _GemmsModule(unet)
+        self.compiled = torch.compile(self.module, dynamic=False,
+                                      options={"freezing": freezing, **options})
+        self.failed: str | None = None
+
+    def __call__(self, sample: torch.Tensor, scale1s: list[torch.Tensor | None],
+                 shifts: list[torch.Tensor]) -> torch.Tensor:
+        if self.failed is None:
+            try:
+                return self.compiled(sample, scale1s, shifts)
+            except Exception as exc:  # noqa: BLE001 - any backend failure falls back to eager
+                first = str(exc).splitlines()[0] if str(exc) else ""
+                self.failed = f"{type(exc).__name__}: {first}"
+                log.warning("torch.compile of the denoiser failed (%s); running it eagerly",
+                            self.failed)
+        return self.eager(sample, scale1s, shifts)
+
+
+# --------------------------------------------------------------------------------------------
+# The denoising loop's route without autograd: preallocated activations, weights as views.
+
+
+class _Slot:
+    """One activation of the denoiser, [N, C, L] inside a zero-padded buffer [N, C, L + 2p]
+    (``full``; maybe a channel slice of a larger buffer, e.g. the two halves of a skip
+    concatenation). Layers write ``inner`` in place; the padding stays zero."""
+
+    def __init__(self, full: torch.Tensor, pad: int):
+        self.full, self.pad = full, pad
+        self.inner = full[:, :, pad:full.shape[2] - pad]
+
+    def window(self, kernel: int, stride: int, padding: int) -> torch.Tensor:
+        """The im2col view [N, L_out, C, kernel] of a conv with this padding (<= ``pad``)."""
+        start = self.pad - padding
+        view = self.full[:, :, start:self.full.shape[2] - start]
+        return view.unfold(2, kernel, stride).permute(0, 2, 1, 3)
+
+
+class _Gemm:
+    """A conv as an im2col GEMM on preallocated buffers: ``run()`` fills ``cols`` [N*L_out,
+    C*k] from the input slot's window and writes ``out`` [N*L_out, O] = cols @ W + b."""
+
+    def __init__(self, conv: _ConvGemm, source: _Slot, n: int, like: torch.Tensor):
+        window = source.window(conv.kernel, conv.stride, conv.padding)
+        self.source = window
+        self.lout = window.shape[1]
+        self.cols = like.new_empty(n * self.lout, conv.weight.shape[0])
+        self.cols4 = self.cols.view(window.shape)
+        self.out = like.new_empty(n * self.lout, conv.weight.shape[1])
+        self.weight, self.bias = conv.weight, conv.bias
+        self.n = n
+
+    def run(self) -> torch.Tensor:
+        self.cols4.copy_(self.source)
+        if self.bias is None:
+            return torch.mm(self.cols, self.weight, out=self.out)
+        return torch.addmm(self.bias, self.cols, self.weight, out=self.out)
+
+    def channels_first(self) -> torch.Tensor:
+        """``out`` as [N, O, L_out] (a view)."""
+        return self.out.view(self.n, self.lout, -1).transpose(1, 2)
+
+    def norm_input(self) -> torch.Tensor:
+        """``out`` as [N, O, 1, L_out], a channels-last view: GroupNorm reads it as it is
+        (the [N, O, L_out] transpose would be copied to contiguous first)."""
+        return self.out.view(self.n, self.lout, 1, -1).permute(0, 3, 2, 1)
+
+
+class _BlockRun:
+    """One FiLMResidualBlock on slots: source -> (conv1, FiLM) -> mid -> conv2 (+ skip) -> dest.
+
+    GroupNorm runs on 4-d channels-last views ([N, C, 1, L]) of the GEMM outputs; its output
+    is [N, C, 1, L], so the FiLM and the residual sum read and write 4-d views too.
+    """
+
+    def __init__(self, block: _BlockGemm, source: _Slot, dest: _Slot, n: int, pad: int,
+                 like: torch.Tensor):
+        self.source, self.dest = source, dest
+        cout = block.conv1.conv.weight.shape[1]
+        length = source.inner.shape[2]
+        self.mid = _Slot(like.new_zeros(n, cout, length + 2 * pad), pad)
+        self.conv1 = _Gemm(block.conv1.conv, source, n, like)
+        self.conv2 = _Gemm(block.conv2.conv, self.mid, n, like)
+        self.norm1, self.norm2 = block.conv1.norm, block.conv2.norm
+        self.norm1_in, self.norm2_in = self.conv1.norm_input(), self.conv2.norm_input()
+        self.mid4, self.dest4 = self.mid.inner.unsqueeze(2), dest.inner.unsqueeze(2)
+        self.skip = None
+        if block.skip is not None:
+            # The 1x1 skip reads conv1's columns at the centre tap: [N*L, C] (strided).
+            k = block.conv1.conv.kernel
+            centre = self.conv1.cols.view(n * length, -1, k)[:, :, k // 2]
+            out = like.new_empty(n * length, cout)
+            self.skip = (centre, block.skip.weight, block.skip.bias, out)
+            self.skip4 = out.view(n, length, 1, cout).permute(0, 3, 2, 1)
+        else:
+            self.skip4 = source.inner.unsqueeze(2)
+
+    def run(self, scale1: torch.Tensor | None, shift: torch.Tensor) -> None:
+        """scale1 (``1 + scale``; None without FiLM scale) and shift: float [N, cout, 1, 1]."""
+        n1, n2 = self.norm1, self.norm2
+        self.conv1.run()
+        h = torch.group_norm(self.norm1_in, n1.num_groups, n1.weight, n1.bias, n1.eps)
+        F.mish(h, inplace=True)
+        if scale1 is None:
+            torch.add(h, shift, out=self.mid4)
+        else:
+            torch.addcmul(shift, h, scale1, out=self.mid4)
+        if self.skip is not None:
+            cols, weight, bias, out = self.skip
+            if bias is None:
+                torch.mm(cols, weight, out=out)
+            else:
+                torch.addmm(bias, cols, weight, out=out)
+        self.conv2.run()
+        h = torch.group_norm(self.norm2_in, n2.num_groups, n2.weight, n2.bias, n2.eps)
+        F.mish(h, inplace=True)
+        torch.add(h, self.skip4, out=self.dest4)
+
+
+class DenoiserWorkspace:
+    """The denoiser's route for a fixed set of N rows, without autograd: every activation
+    lives in a buffer allocated once, each conv is one GEMM into its buffer and each
+    GroupNorm + Mish + FiLM writes the next conv's zero-padded input in place, so a call is
+    about a third of the tensor operations of :class:`UnetGemms` (whose results it returns
+    within float rounding, tests/models/test_fast_sampling.py). The FiLM of every block and
+    step comes from :meth:`set_condition`: one GEMM over all blocks for the ``z`` part plus
+    the step part, precomputed for the timesteps.
+
+    ``ws(sample, i)``: sample float [N, K, A], i the step's index -> predicted noise, a new
+    tensor float [N, K, A]. Not for concurrent use (``ConditionalUnet1D`` hands one out per
+    caller); runs only with autograd off (no_grad or inference mode).
+    """
+
+    def __init__(self, packed: _PackedUnet, n: int, like: torch.Tensor):
+        g = packed.gemms
+        self.packed, self.n = packed, n
+        self.unit, self.chunk = g.unit, packed.chunk
+        pad = max(packed.kernel // 2, 1)
+        length = packed.chunk + (-packed.chunk % g.unit)
+
+        def slot(channels: int, at: int) -> _Slot:
+            return _Slot(like.new_zeros(n, channels, at + 2 * pad), pad)
+
+        def halves(first: int, second: int, at: int) -> tuple[_Slot, _Slot]:
+            full = like.new_zeros(n, first + second, at + 2 * pad)
+            return _Slot(full[:, :first], pad), _Slot(full[:, first:], pad), _Slot(full, pad)
+
+        # The skip concatenations of the up path, bottom first: [x | skip].
+        ups_in = []
+        at = length >> len(g.up)
+        for first, _, _ in g.up:
+            cin = first.conv1.conv.weight.shape[0] // first.conv1.conv.kernel
+            ups_in.append(halves(cin // 2, cin // 2, at))
+            at *= 2
+        self.input = slot(packed.action_dim, length)
+        self.steps: list = []  # (kind, ...) in order
+        source, at = self.input, length
+        for i, (first, second, down) in enumerate(g.down):
+            cout = first.conv1.conv.weight.shape[1]
+            popped = len(g.down) - 1 - i  # the up level whose skip this level's output is
+            dest = ups_in[popped][1] if 0 <= popped < len(ups_in) and i > 0 else slot(cout, at)
+            a = _BlockRun(first, source, slot(cout, at), n, pad, like)
+            b = _BlockRun(second, a.dest, dest, n, pad, like)
+            self.steps += [("block", a), ("block", b)]
+            source = dest
+            if down is not None:
+                at //= 2
+                gemm = _Gemm(down, source, n, like)
+                source = slot(cout, at)
+                self.steps.append(("copy", gemm, source))
+        for j, b in enumerate(g.mid):
+            cout = b.conv1.conv.weight.shape[1]
+            dest = ups_in[0][0] if j == len(g.mid) - 1 and ups_in else slot(cout, at)
+            run = _BlockRun(b, source, dest, n, pad, like)
+            self.steps.append(("block", run))
+            source = dest
+        for j, (first, second, up) in enumerate(g.up):
+            cin = first.conv1.conv.weight.shape[1]
+            a = _BlockRun(first, ups_in[j][2], slot(cin, at), n, pad, like)
+            b = _BlockRun(second, a.dest, slot(cin, at), n, pad, like)
+            self.steps += [("block", a), ("block", b)]
+            at *= 2
+            dest = ups_in[j + 1][0] if j + 1 < len(ups_in) else slot(cin, at)
+            self.steps.append(("up", _Gemm(up, b.dest, n, like), dest))
+            source = dest
+        self.out_gemm = _Gemm(g.out_layer.conv, source, n, like)
+        self.out_norm = g.out_layer.norm
+        self.out_norm_in = self.out_gemm.norm_input()
+        self.final = g.final
+        self.length = length
+        self.blocks = [s[1] for s in self.steps if s[0] == "block"]
+        # FiLM of every step: film[t] [N, total width]; per block views [N, width, 1, 1].
+        self.film = like.new_empty(len(packed.timesteps), n, packed.step_part.shape[1])
+        self.films = []
+        for t in range(len(packed.timesteps)):
+            per_step = []
+            for off, width, has_scale in packed.film_slices:
+                part = self.film[t, :, off:off + width, None, None]
+                per_step.append(part.chunk(2, dim=1) if has_scale else (None, part))
+            self.films.append(per_step)
+        assert len(self.blocks) == len(packed.film_slices)
+
+    def set_condition(self, z: torch.Tensor, repeats: int) -> None:
+        """FiLM of every block and step for z float [B, cond_dim], each row used ``repeats``
+        times (B * repeats = N rows, row b*repeats + s for sample s of z[b])."""
+        p = self.packed
+        b = z.shape[0]
+        z_part = torch.addmm(p.z_bias, F.mish(z), p.z_weight)  # [B, total width]
+        width = z_part.shape[1]
+        torch.add(z_part.view(1, b, 1, width).expand(-1, -1, repeats, -1),
+                  p.step_part.view(-1, 1, 1, width), out=self.film.view(-1, b, repeats, width))
 
     def __call__(self, sample: torch.Tensor, i: int) -> torch.Tensor:
         k = sample.shape[1]
-        x = F.pad(sample.transpose(1, 2), (0, -k % self.unit))
-        skips = []
-        for first, second, downsample in self.down:
-            x = second(first(x, i), i)
-            skips.append(x)
-            if downsample is not None:
-                x = downsample(x)
-        for b in self.mid:
-            x = b(x, i)
-        for first, second, upsample in self.up:
-            x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(second(first(x, i), i))
-        x = self.out_layer(x)
-        return _conv_rows(x, self.out_weight, self.out_bias, 1, 1, 0)[:, :k]
+        self.input.inner[:, :, :k].copy_(sample.transpose(1, 2))
+        films = iter(self.films[i])
+        for step in self.steps:
+            if step[0] == "block":
+                scale1, shift = next(films)
+                step[1].run(scale1, shift)
+            elif step[0] == "copy":  # stride-2 downsampling into the next level's input
+                step[1].run()
+                step[2].inner.copy_(step[1].channels_first())
+            else:  # transposed-conv upsampling: [N*L, 2*O] rows are (phase, o) per input m
+                gemm, dest = step[1], step[2]
+                gemm.run()
+                dest.inner.copy_(gemm.out.view(self.n, 2 * gemm.lout, -1).transpose(1, 2))
+        self.out_gemm.run()
+        n = self.out_norm
+        h = torch.group_norm(self.out_norm_in, n.num_groups, n.weight, n.bias, n.eps)
+        F.mish(h, inplace=True)
+        rows = h.view(self.n, -1, self.length).transpose(1, 2).reshape(self.n * self.length, -1)
+        f = self.final
+        out = rows @ f.weight if f.bias is None else torch.addmm(f.bias, rows, f.weight)
+        return out.view(self.n, self.length, -1)[:, :k]
+
+
+@dataclass
+class _PackedUnet:
+    """What :class:`DenoiserWorkspace` needs of a U-Net for one step sequence: the GEMM
+    weights (views) and the FiLM weights of all blocks side by side (copies), with the step
+    part of every step precomputed (``1 +`` folded into the scale columns)."""
+
+    gemms: UnetGemms
+    z_weight: torch.Tensor     # [cond_dim, total width]
+    z_bias: torch.Tensor       # [total width]
+    step_part: torch.Tensor    # [T, total width]
+    film_slices: list[tuple[int, int, bool]]  # per block: offset, width, FiLM scale
+    timesteps: tuple[int, ...]
+    chunk: int
+    action_dim: int
+    kernel: int
+
+    @classmethod
+    def of(cls, unet: ConditionalUnet1D, timesteps: torch.Tensor, chunk: int) -> _PackedUnet:
+        t = torch.as_tensor(timesteps, device=unet.out[1].weight.device).reshape(-1)
+        step = F.mish(unet.step_embed(t))  # [T, step_dim]
+        parts, slices, off = [], [], 0
+        for b in unet.blocks:
+            part = b.film_step(step)
+            width = part.shape[1]
+            if b.film_scale:
+                part = part.clone()
+                part[:, :width // 2] += 1
+            parts.append(part)
+            slices.append((off, width, b.film_scale))
+            off += width
+        return cls(UnetGemms(unet),
+                   torch.cat([b.film_z.weight for b in unet.blocks]).t(),
+                   torch.cat([b.film_z.bias for b in unet.blocks]),
+                   torch.cat(parts, dim=1), slices, tuple(int(s) for s in t), chunk,
+                   unet.out[1].weight.shape[0], unet.blocks[0].conv1[0].kernel_size[0])
