@@ -20,14 +20,13 @@ buffer allocated once and reused across steps and calls, each GEMM, GroupNorm + 
 writes the next layer's input in place (``out=``), and the FiLM of all blocks comes from one
 GEMM per call. At batch 1 the GEMMs read ~9 MB of weights per step (cpu-small), which is the
 floor; the workspace cuts the ~300 tensor operations around them per step to ~110.
-:class:`CompiledDenoiser` runs the GEMM route through ``torch.compile`` (measured: no gain
-worth its compile time on a 2-core CPU, docs/deploy.md).
+(``torch.compile`` of the GEMM route is slower than the workspace on a 2-core CPU:
+benchmarks/denoiser.py.)
 """
 
 from __future__ import annotations
 
 import contextlib
-import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -35,8 +34,6 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from torch import nn
-
-log = logging.getLogger(__name__)
 
 
 class SinusoidalStepEmbedding(nn.Module):
@@ -224,16 +221,14 @@ class ConditionalUnet1D(nn.Module):
             x = upsample(second(first(x, next(film)), next(film)))
         return self.out(x)[:, :, :k].transpose(1, 2)
 
-    def plan(self, cond: UnetConditioning, timesteps: torch.Tensor,
-             denoiser: CompiledDenoiser | None = None) -> UnetPlan:
+    def plan(self, cond: UnetConditioning, timesteps: torch.Tensor) -> UnetPlan:
         """The denoiser for a fixed conditioning and step sequence, for inference.
 
         cond: from :meth:`condition` for N rows; timesteps: int [T], the steps in the order
         they will be called. ``plan(...)(sample, i)`` equals ``self(sample, timesteps[i],
-        cond)`` within float rounding (tests/models/test_fast_sampling.py). ``denoiser``: a
-        :class:`CompiledDenoiser` of this U-Net to run instead of the eager GEMM route.
+        cond)`` within float rounding (tests/models/test_fast_sampling.py).
         """
-        return UnetPlan(self, cond, timesteps, denoiser)
+        return UnetPlan(self, cond, timesteps)
 
 
 def _conv_rows(x: torch.Tensor, conv: _ConvGemm) -> torch.Tensor:
@@ -347,7 +342,7 @@ class UnetGemms:
 
     Holds views of the module's weights (the upsampling weights are rearranged copies):
     build new ones after the weights change. Plain tensor code, so ``torch.compile`` traces
-    it (:class:`CompiledDenoiser` builds it inside the compiled region).
+    it (benchmarks/denoiser.py compiles it).
     """
 
     def __init__(self, unet: ConditionalUnet1D):
@@ -387,13 +382,11 @@ class UnetPlan:
     of the step in ``timesteps`` -> predicted noise float [N, K, A].
 
     The FiLM scale and shift of every block for every step are computed here, once; each
-    call runs :class:`UnetGemms` (or ``denoiser``, a :class:`CompiledDenoiser` of the same
-    U-Net) with step i's. Holds views of the module's weights: build a new plan after the
-    weights change.
+    call runs :class:`UnetGemms` with step i's. Holds views of the module's weights: build a
+    new plan after the weights change.
     """
 
-    def __init__(self, unet: ConditionalUnet1D, cond: UnetConditioning, timesteps: torch.Tensor,
-                 denoiser: CompiledDenoiser | None = None):
+    def __init__(self, unet: ConditionalUnet1D, cond: UnetConditioning, timesteps: torch.Tensor):
         t = torch.as_tensor(timesteps, device=cond.terms[0].device).reshape(-1)
         step = F.mish(unet.step_embed(t))  # [T, step_dim]: every step's embedding at once
         scales, shifts = [], []
@@ -409,54 +402,10 @@ class UnetPlan:
                 shifts.append(film.unbind(0))
         self.scale1s = [list(s) for s in zip(*scales)]  # [step][block]
         self.shifts = [list(s) for s in zip(*shifts)]
-        self.denoiser = denoiser if denoiser is not None else UnetGemms(unet)
+        self.denoiser = UnetGemms(unet)
 
     def __call__(self, sample: torch.Tensor, i: int) -> torch.Tensor:
         return self.denoiser(sample, self.scale1s[i], self.shifts[i])
-
-
-class _GemmsModule(nn.Module):
-    """:class:`UnetGemms` as a module over the U-Net's own parameters, for ``torch.compile``
-    (with inductor's freezing the rearranged weights become constants)."""
-
-    def __init__(self, unet: ConditionalUnet1D):
-        super().__init__()
-        self.unet = unet
-
-    def forward(self, sample: torch.Tensor, scale1s: list[torch.Tensor | None],
-                shifts: list[torch.Tensor]) -> torch.Tensor:
-        return UnetGemms(self.unet)(sample, scale1s, shifts)
-
-
-class CompiledDenoiser:
-    """:class:`UnetGemms` of a U-Net through ``torch.compile`` (inductor), for inference:
-    the same call, the same outputs within float rounding (tests/models/test_fast_sampling.py).
-
-    ``freezing`` (inductor's, on by default) folds the weights into the compiled code as
-    constants (prepacked GEMMs): build a new one after the weights change. Compiling takes
-    tens of seconds per input shape on a small CPU, on the first call with that shape. A
-    call that fails to compile or run (no C++ compiler, a backend error) logs a warning, and
-    this and every later call runs the eager :class:`UnetGemms`: ``failed`` says so.
-    """
-
-    def __init__(self, unet: ConditionalUnet1D, freezing: bool = True, **options):
-        self.eager = UnetGemms(unet)
-        self.module = _GemmsModule(unet)
-        self.compiled = torch.compile(self.module, dynamic=False,
-                                      options={"freezing": freezing, **options})
-        self.failed: str | None = None
-
-    def __call__(self, sample: torch.Tensor, scale1s: list[torch.Tensor | None],
-                 shifts: list[torch.Tensor]) -> torch.Tensor:
-        if self.failed is None:
-            try:
-                return self.compiled(sample, scale1s, shifts)
-            except Exception as exc:  # noqa: BLE001 - any backend failure falls back to eager
-                first = str(exc).splitlines()[0] if str(exc) else ""
-                self.failed = f"{type(exc).__name__}: {first}"
-                log.warning("torch.compile of the denoiser failed (%s); running it eagerly",
-                            self.failed)
-        return self.eager(sample, scale1s, shifts)
 
 
 # --------------------------------------------------------------------------------------------
