@@ -7,9 +7,12 @@ resized inside ``predict``):
 - ``old``: the code of a baseline commit (``--baseline-ref``, extracted with ``git archive``,
   or ``--baseline-src`` pointing at a checkout's ``src``);
 - ``new``: this checkout, plus ablation rows that switch one change back off:
-  ``new, reference sampler`` (``unet.forward`` + ``DDPMScheduler.step``: what the U-Net plan
-  and the precomputed DDPM step buy) and ``new, plan + diffusers step`` (what the precomputed
-  DDPM step alone buys), and ``new, no encoder prep`` (what ``prepare_for_inference`` buys).
+  ``new, U-Net plan`` (the denoiser's GEMM route without the workspace: what the workspace
+  buys), ``new, reference sampler`` (``unet.forward`` + ``DDPMScheduler.step``: what the
+  GEMM route, the workspace and the precomputed DDPM step buy together), ``new, 1x1 convs
+  as convs`` (what the EfficientNet 1x1 convs as GEMMs buy) and ``new, no encoder prep``
+  (what ``prepare_for_inference`` buys); with ``--compile`` also ``new, compiled encoders``
+  (``Policy(compile=True)``, compiled during the warm-up; its compile time is reported).
 
 The parent interleaves the variants in rounds (each round runs ``--per-round`` calls of every
 variant, in rotated order), so load from other processes hits all of them alike; p50/p90 are
@@ -35,12 +38,14 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-BASELINE_REF = "8fb17bc"
-NEW_VARIANTS = ("new", "new, reference sampler", "new, plan + diffusers step",
+BASELINE_REF = "e6c7175"
+NEW_VARIANTS = ("new", "new, U-Net plan", "new, reference sampler", "new, 1x1 convs as convs",
                 "new, no encoder prep")
+COMPILED = "new, compiled encoders"
 
 
-def make_policy(preset: str, folder: Path, device: str, prepare: bool = True):
+def make_policy(preset: str, folder: Path, device: str, prepare: bool = True,
+                pointwise: bool = True, compile: bool = False):
     """A Policy around a freshly initialized model (seed 0: the same weights in old and new)."""
     import torch
 
@@ -62,10 +67,22 @@ def make_policy(preset: str, folder: Path, device: str, prepare: bool = True):
             return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
         finally:
             policy_module.prepare_for_inference = real
+    if not pointwise:
+        from xembody.models import encoders
+
+        real = encoders._is_pointwise
+        encoders._is_pointwise = lambda conv: False
+        try:
+            return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
+        finally:
+            encoders._is_pointwise = real
+    if compile:
+        return policy_module.Policy(model.to(device), datasets, torch.device(device), folder,
+                                    compile=True)
     return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
 
 
-def worker(preset: str, side: str, threads: int | None) -> None:
+def worker(preset: str, side: str, threads: int | None, compile: bool = False) -> None:
     """Serve timing requests on stdin/stdout: ``VARIANT\\tN`` -> a JSON list of N seconds."""
     import functools
 
@@ -74,14 +91,16 @@ def worker(preset: str, side: str, threads: int | None) -> None:
     if threads:
         torch.set_num_threads(threads)
     device = "cuda" if torch.cuda.is_available() else "cpu"
-    variants = ("old",) if side == "old" else NEW_VARIANTS
+    variants = ("old",) if side == "old" else NEW_VARIANTS + ((COMPILED,) if compile else ())
     folder = Path(tempfile.gettempdir())
     policies = {}
     for v in variants:
-        p = make_policy(preset, folder, device, prepare=v != "new, no encoder prep")
-        impl = {"new, reference sampler": "reference", "new, plan + diffusers step": "unet-plan"}
-        if v in impl:
-            p.model.sample_actions = functools.partial(p.model.sample_actions, impl=impl[v])
+        p = make_policy(preset, folder, device, prepare=v != "new, no encoder prep",
+                        pointwise=v != "new, 1x1 convs as convs", compile=v == COMPILED)
+        if v == "new, reference sampler":
+            p.model.sample_actions = functools.partial(p.model.sample_actions, impl="reference")
+        if v == "new, U-Net plan":
+            p.model.action_head.unet.workspace_applies = lambda z: False
         policies[v] = p
     c = policies[variants[0]].config
     rng = np.random.default_rng(0)
@@ -94,12 +113,15 @@ def worker(preset: str, side: str, threads: int | None) -> None:
             torch.cuda.synchronize()
         return out
 
-    first = {}
+    first, warmup_s = {}, {}
     for v in variants:
-        out = call(v)  # warm-up
+        t0 = time.perf_counter()
+        out = call(v)  # warm-up (and, compiled, the compile)
+        warmup_s[v] = round(time.perf_counter() - t0, 1)
         first[v] = {"actions": out.actions.tolist(), "distance": out.distance.tolist(),
                     "embedding": out.embedding.tolist()}
-    print(json.dumps({"outputs": first, "threads": torch.get_num_threads(), "device": device,
+    print(json.dumps({"outputs": first, "warmup_s": warmup_s,
+                      "threads": torch.get_num_threads(), "device": device,
                       "device_name": torch.cuda.get_device_name() if device == "cuda" else "cpu",
                       "steps": c.diffusion_iters}), flush=True)
     for line in sys.stdin:
@@ -124,12 +146,15 @@ def baseline_src(args: argparse.Namespace) -> Path:
     return out / "src"
 
 
-def start(preset: str, side: str, src: Path, threads: int | None) -> tuple[subprocess.Popen, dict]:
+def start(preset: str, side: str, src: Path, threads: int | None,
+          compile: bool = False) -> tuple[subprocess.Popen, dict]:
     env = os.environ.copy()
     env["PYTHONPATH"] = str(src)
     cmd = [sys.executable, __file__, "--worker", preset, side]
     if threads:
         cmd += ["--threads", str(threads)]
+    if compile and side == "new":
+        cmd.append("--compile")
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
                             cwd=tempfile.gettempdir())  # so the old side cannot import ./src
     line = proc.stdout.readline()
@@ -156,6 +181,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None,
                         help="torch intra-op threads in the workers (default: torch's)")
     parser.add_argument("--ablations", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--compile", action="store_true",
+                        help="also time Policy(compile=True) (compiles in the warm-up: minutes)")
     parser.add_argument("--baseline-ref", default=BASELINE_REF)
     parser.add_argument("--baseline-src", type=Path, default=None,
                         help="the old code's src/ (default: git archive of --baseline-ref)")
@@ -163,16 +190,17 @@ def main() -> None:
     parser.add_argument("--worker", nargs=2, metavar=("PRESET", "SIDE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(*args.worker, args.threads)
+        worker(*args.worker, args.threads, args.compile)
         return
     old_src = baseline_src(args)
-    variants = ["old", *(NEW_VARIANTS if args.ablations else NEW_VARIANTS[:1])]
+    variants = ["old", *(NEW_VARIANTS if args.ablations else NEW_VARIANTS[:1]),
+                *((COMPILED,) if args.compile else ())]
     rows = []
     print(f"{'preset':<10} {'variant':<28} {'p50 ms':>8} {'p90 ms':>8} {'peak MB':>8} {'vs old':>7}")
     for preset in args.presets:
         old, old_info = start(preset, "old", old_src, args.threads)
-        new, new_info = start(preset, "new", ROOT / "src", args.threads)
-        procs = {"old": old, **{v: new for v in NEW_VARIANTS}}
+        new, new_info = start(preset, "new", ROOT / "src", args.threads, args.compile)
+        procs = {"old": old, **{v: new for v in (*NEW_VARIANTS, COMPILED)}}
         times: dict[str, list[float]] = {v: [] for v in variants}
         peak: dict[str, float] = {}
         for r in range(args.rounds):
@@ -196,13 +224,14 @@ def main() -> None:
                    "peak_memory_mb": round(peak["old" if v == "old" else "new"], 1),
                    "max_abs_diff_vs_old": {k: max_diff(out[k], ref[k])
                                            for k in ("actions", "distance", "embedding")},
+                   "warmup_s": (old_info if v == "old" else new_info)["warmup_s"][v],
                    "threads": new_info["threads"], "device": new_info["device_name"],
                    "denoising_steps": new_info["steps"]}
             rows.append(row)
             print(f"{preset:<10} {v:<28} {row['ms_per_predict_p50']:>8.1f} "
                   f"{row['ms_per_predict_p90']:>8.1f} {row['peak_memory_mb']:>8.0f} "
                   f"{row['speedup_vs_old']:>6.2f}x", flush=True)
-        diffs = rows[-len(variants) + 1]["max_abs_diff_vs_old"]
+        diffs = rows[-len(variants) + 1]["max_abs_diff_vs_old"]  # the "new" row
         print(f"{'':<10} new vs old, seed 0: max |diff| " +
               ", ".join(f"{k} {d:.1e}" for k, d in diffs.items()), flush=True)
     result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),

@@ -70,3 +70,45 @@ def test_predict_at_batch_1_equals_the_unprepared_reference_model(preset):
         assert np.abs(out.embedding - z).max() < ATOL * max(1.0, np.abs(z).max())
         assert np.abs(out.distance - distance).max() < ATOL * max(1.0, np.abs(distance).max())
         assert np.abs(out.actions - actions).max() < ATOL
+
+
+def _policy(preset: str, compile: bool) -> Policy:
+    torch.manual_seed(0)
+    stats = compute_stats("bridge", [np.random.default_rng(0).normal(0, 0.01, (100, 7))])
+    return Policy(PolicyModel(get_preset(preset)),
+                  {"bridge": TrainedDataset(0, get_spec("bridge"), stats)}, torch.device("cpu"),
+                  compile=compile)
+
+
+def test_a_failing_compile_falls_back_to_eager_encoding(monkeypatch, caplog):
+    def broken(fn, **kwargs):
+        def call(*args):
+            raise RuntimeError("no C++ compiler\nmore")
+        return call
+
+    monkeypatch.setattr(torch, "compile", broken)
+    eager, compiled = _policy("cpu-tiny", False), _policy("cpu-tiny", True)
+    c = eager.config
+    obs = np.random.default_rng(0).integers(0, 256, (1, c.num_frames, 32, 32, 3), dtype=np.uint8)
+    with caplog.at_level("WARNING"):
+        got = compiled.predict(obs, obs[:, -1], dataset="bridge", seed=0)
+    assert compiled._encode.failed == "RuntimeError: no C++ compiler"
+    assert "torch.compile of the encoders failed" in caplog.text
+    want = eager.predict(obs, obs[:, -1], dataset="bridge", seed=0)
+    assert np.array_equal(got.actions, want.actions)
+    assert np.array_equal(got.embedding, want.embedding)
+
+
+@pytest.mark.slow
+def test_compiled_encoding_returns_the_eager_outputs():
+    eager, compiled = _policy("cpu-tiny", False), _policy("cpu-tiny", True)
+    c = eager.config
+    rng = np.random.default_rng(0)
+    for batch in (1, 2):  # batch 2 runs eagerly
+        obs = rng.integers(0, 256, (batch, c.num_frames, 32, 32, 3), dtype=np.uint8)
+        goal = rng.integers(0, 256, (batch, 32, 32, 3), dtype=np.uint8)
+        got = compiled.predict(obs, goal, dataset="bridge", seed=0)
+        want = eager.predict(obs, goal, dataset="bridge", seed=0)
+        assert compiled._encode.failed is None
+        assert np.abs(got.embedding - want.embedding).max() < ATOL * max(1.0, np.abs(want.embedding).max())
+        assert np.abs(got.actions - want.actions).max() < ATOL

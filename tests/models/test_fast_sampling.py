@@ -112,6 +112,9 @@ def test_denoiser_workspace_follows_weight_changes():
     unet.load_state_dict({k: v * 0.9 for k, v in unet.state_dict().items()})
     got, want = both()
     assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
+    unet.out[1].weight = torch.nn.Parameter(unet.out[1].weight.detach() * 2)  # a new Parameter
+    got, want = both()
+    assert (got - want).abs().max() < ATOL * max(1.0, want.abs().max().item())
     unet.double()  # new parameter tensors
     z, x = z.double(), x.double()
     got, want = both()

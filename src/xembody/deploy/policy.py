@@ -17,6 +17,7 @@ bilinear resize, oldest frame first).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,8 @@ from xembody.models.config import ModelConfig
 from xembody.models.encoders import prepare_for_inference
 from xembody.models.policy_model import PolicyModel
 from xembody.train import checkpoint as ckpt
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -81,20 +84,57 @@ def _as_uint8_images(value, name: str, per_item_dims: int) -> np.ndarray:
     return value
 
 
+class CompiledEncode:
+    """``model.encode`` through ``torch.compile`` (inductor, the weights frozen into the
+    compiled code as constants) for batch-1 calls; other batch sizes run eagerly, so a caller
+    that encodes many map nodes at once does not recompile per size.
+
+    Compiling takes tens of seconds (cpu-small) to minutes (paper-27m) on a 2-core CPU, on
+    the first batch-1 call; measured at batch 1 with one thread it made ``encode`` 1.1x
+    (cpu-small) and 1.4x (paper-27m) faster (docs/deploy.md). A compile or run that fails (no
+    C++ compiler, a backend error) logs a warning and every later call runs eagerly
+    (``failed`` says why). The model's weights must not change afterwards.
+    """
+
+    def __init__(self, model: PolicyModel):
+        self.model = model
+        self.compiled = torch.compile(model.encode, dynamic=False, options={"freezing": True})
+        self.failed: str | None = None
+
+    def __call__(self, obs: torch.Tensor, goal: torch.Tensor | None,
+                 goal_mask: torch.Tensor | None) -> torch.Tensor:
+        if self.failed is None and obs.shape[0] == 1:
+            self.model.check_images(obs, goal, goal_mask)  # bad input: its own error, eagerly
+            try:
+                return self.compiled(obs, goal, goal_mask)
+            except Exception as exc:  # noqa: BLE001 - any backend failure falls back to eager
+                first = str(exc).splitlines()[0] if str(exc) else ""
+                self.failed = f"{type(exc).__name__}: {first}"
+                log.warning("torch.compile of the encoders failed (%s); encoding eagerly",
+                            self.failed)
+        return self.model.encode(obs, goal, goal_mask)
+
+
 class Policy:
-    """A model, its config and the normalization of every dataset it was trained on."""
+    """A model, its config and the normalization of every dataset it was trained on.
+
+    ``compile=True`` runs batch-1 encoding through :class:`CompiledEncode` (off by default:
+    minutes of compiling on a small CPU for 10-40% of the encoder's time).
+    """
 
     def __init__(self, model: PolicyModel, datasets: dict[str, TrainedDataset],
                  device: torch.device, checkpoint: Path | None = None,
-                 sampling: dict | None = None):
+                 sampling: dict | None = None, compile: bool = False):
         # eval mode, and the EfficientNet trunks' inference-only rewrites (fused SiLU, folded
-        # padding; same outputs within float rounding, docs/deploy.md "What predict costs").
+        # padding, 1x1 convs as GEMMs; same outputs within float rounding, docs/deploy.md
+        # "What predict costs").
         self.model = prepare_for_inference(model.eval())
         self.config: ModelConfig = model.config
         self.datasets = datasets
         self.device = device
         self.checkpoint = checkpoint
         self.sampling = sampling or {}  # the training run's data.sampling, as saved
+        self._encode = CompiledEncode(self.model) if compile else self.model.encode
 
     def trained_goal_range(self, navigation: bool) -> tuple[int, int] | None:
         """(min, max) goal offsets in steps the model was trained on for navigation or arm
@@ -105,13 +145,15 @@ class Policy:
 
     @classmethod
     def from_pretrained(cls, path: str | Path, *, device: str | torch.device = "cpu",
-                        weights: str = "ema", preset: str | None = None) -> Policy:
+                        weights: str = "ema", preset: str | None = None,
+                        compile: bool = False) -> Policy:
         """Load a checkpoint directory (or a run folder / ``last`` link).
 
         Args:
             device: where to run (``cpu``, ``cuda``, ``cuda:1``).
             weights: ``ema`` (default; what validation used) or ``model`` (raw weights).
             preset: if given, refuse a checkpoint trained with another preset.
+            compile: encode batch-1 calls through ``torch.compile`` (:class:`CompiledEncode`).
         """
         folder = ckpt.resolve(path)
         saved = ckpt.read_config(folder)
@@ -135,7 +177,7 @@ class Policy:
                                             ActionStats.from_json(entry["stats"], str(folder)))
         device = torch.device(device)
         sampling = (saved.get("train") or {}).get("data", {}).get("sampling")
-        return cls(model.to(device), datasets, device, folder, sampling)
+        return cls(model.to(device), datasets, device, folder, sampling, compile=compile)
 
     def dataset(self, name: str) -> TrainedDataset:
         try:
@@ -194,7 +236,7 @@ class Policy:
         generator = None
         if seed is not None:
             generator = torch.Generator(device=self.device).manual_seed(seed)
-        z = self.model.encode(obs_t, goal_t, mask_t)
+        z = self._encode(obs_t, goal_t, mask_t)
         if num_samples < 0:
             raise ValueError(f"num_samples: expected >= 0, got {num_samples}")
         if num_samples == 0:

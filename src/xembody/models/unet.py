@@ -187,14 +187,20 @@ class ConditionalUnet1D(nn.Module):
     def _weights_stamp(self) -> tuple | None:
         """Where every parameter lives and how often it was changed in place; None when
         that cannot be told (parameters made in inference mode keep no version)."""
+        slots = self.__dict__.get("_param_slots")
+        if slots is None:  # walking the module tree costs more than the whole stamp
+            slots = [(m._parameters, name) for m in self.modules() for name in m._parameters]
+            self.__dict__["_param_slots"] = slots
         try:
-            return tuple((p.data_ptr(), p._version) for p in self.parameters())
+            return tuple((p.data_ptr(), p._version) for params, name in slots
+                         if (p := params[name]) is not None)
         except RuntimeError:
             return None
 
     def __getstate__(self):
         state = super().__getstate__().copy()
         state["_workspaces"] = {}  # buffers and views: rebuilt on use, never copied or pickled
+        state.pop("_param_slots", None)
         return state
 
     def forward(self, sample: torch.Tensor, timestep: torch.Tensor | int,
@@ -453,16 +459,16 @@ class _Gemm:
         return self.out.view(self.n, self.lout, -1).transpose(1, 2)
 
     def norm_input(self) -> torch.Tensor:
-        """``out`` as [N, O, 1, L_out], a channels-last view: GroupNorm reads it as it is
-        (the [N, O, L_out] transpose would be copied to contiguous first)."""
-        return self.out.view(self.n, self.lout, 1, -1).permute(0, 3, 2, 1)
+        """``out`` as [N, O, L_out, 1], a channels-last view: GroupNorm reads it as it is and
+        returns channels-last (the [N, O, L_out] transpose would be copied first)."""
+        return self.out.view(self.n, self.lout, 1, -1).permute(0, 3, 1, 2)
 
 
 class _BlockRun:
     """One FiLMResidualBlock on slots: source -> (conv1, FiLM) -> mid -> conv2 (+ skip) -> dest.
 
-    GroupNorm runs on 4-d channels-last views ([N, C, 1, L]) of the GEMM outputs; its output
-    is [N, C, 1, L], so the FiLM and the residual sum read and write 4-d views too.
+    GroupNorm runs on 4-d channels-last views ([N, C, L, 1]) of the GEMM outputs; its output
+    is [N, C, L, 1] too, so the FiLM and the residual sum read and write 4-d views.
     """
 
     def __init__(self, block: _BlockGemm, source: _Slot, dest: _Slot, n: int, pad: int,
@@ -475,7 +481,7 @@ class _BlockRun:
         self.conv2 = _Gemm(block.conv2.conv, self.mid, n, like)
         self.norm1, self.norm2 = block.conv1.norm, block.conv2.norm
         self.norm1_in, self.norm2_in = self.conv1.norm_input(), self.conv2.norm_input()
-        self.mid4, self.dest4 = self.mid.inner.unsqueeze(2), dest.inner.unsqueeze(2)
+        self.mid4, self.dest4 = self.mid.inner.unsqueeze(-1), dest.inner.unsqueeze(-1)
         self.skip = None
         if block.skip is not None:
             # The 1x1 skip reads conv1's columns at the centre tap: [N*L, C] (strided).
@@ -483,9 +489,9 @@ class _BlockRun:
             centre = self.conv1.cols.view(n * length, -1, k)[:, :, k // 2]
             out = like.new_empty(n * length, cout)
             self.skip = (centre, block.skip.weight, block.skip.bias, out)
-            self.skip4 = out.view(n, length, 1, cout).permute(0, 3, 2, 1)
+            self.skip4 = out.view(n, length, 1, cout).permute(0, 3, 1, 2)
         else:
-            self.skip4 = source.inner.unsqueeze(2)
+            self.skip4 = source.inner.unsqueeze(-1)
 
     def run(self, scale1: torch.Tensor | None, shift: torch.Tensor) -> None:
         """scale1 (``1 + scale``; None without FiLM scale) and shift: float [N, cout, 1, 1]."""
@@ -621,7 +627,7 @@ class DenoiserWorkspace:
         n = self.out_norm
         h = torch.group_norm(self.out_norm_in, n.num_groups, n.weight, n.bias, n.eps)
         F.mish(h, inplace=True)
-        rows = h.view(self.n, -1, self.length).transpose(1, 2).reshape(self.n * self.length, -1)
+        rows = h.permute(0, 2, 3, 1).reshape(self.n * self.length, -1)  # a view (channels-last)
         f = self.final
         out = rows @ f.weight if f.bias is None else torch.addmm(f.bias, rows, f.weight)
         return out.view(self.n, self.length, -1)[:, :k]
