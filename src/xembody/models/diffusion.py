@@ -102,6 +102,7 @@ class DiffusionHead(nn.Module):
             self.scheduler.set_timesteps(iters)
             self.ddpm_steps = [DDPMStep.from_scheduler(self.scheduler, t)
                                for t in self.scheduler.timesteps]
+        self.timestep_ints = tuple(step.timestep for step in self.ddpm_steps)
 
     def loss(self, z: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor | None = None,
              steps: torch.Tensor | None = None,
@@ -161,7 +162,7 @@ class DiffusionHead(nn.Module):
                         device=z.device, dtype=z.dtype)
         timesteps = self.scheduler.timesteps
         if impl == "fast" and self.unet.workspace_applies(z):
-            with self.unet.workspace(z, num_samples, timesteps, self.chunk) as denoise:
+            with self.unet.workspace(z, num_samples, self.timestep_ints, self.chunk) as denoise:
                 for i, step in enumerate(self.ddpm_steps):
                     x = step(denoise(x, i), x, generator)
             return x.view(b, num_samples, self.chunk, self.action_dim)

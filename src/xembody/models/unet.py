@@ -27,6 +27,7 @@ benchmarks/denoiser.py.)
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -155,24 +156,25 @@ class ConditionalUnet1D(nn.Module):
         return not torch.is_grad_enabled() and not torch.is_autocast_enabled(z.device.type)
 
     @contextlib.contextmanager
-    def workspace(self, z: torch.Tensor, repeats: int, timesteps: torch.Tensor,
+    def workspace(self, z: torch.Tensor, repeats: int, timesteps: torch.Tensor | tuple[int, ...],
                   chunk: int) -> Iterator[DenoiserWorkspace]:
         """A :class:`DenoiserWorkspace` for N = B * ``repeats`` rows of z float [B, cond_dim]
         (each z row ``repeats`` times), the step sequence ``timesteps`` and chunks of
         ``chunk``: ``ws(sample, i)`` equals ``self(sample, timesteps[i], cond)`` within float
-        rounding. Only where :meth:`workspace_applies`.
+        rounding. Only where :meth:`workspace_applies`. ``timesteps`` as a tuple of ints
+        saves converting a tensor per call.
 
         Workspaces and the rearranged FiLM weights are kept between calls (one per caller at
         a time) and rebuilt when a parameter changed (its version counter or storage).
         """
         if not self.workspace_applies(z):
             raise RuntimeError("workspace: needs autograd and autocast off")
-        key = (chunk, tuple(int(t) for t in timesteps), z.device, z.dtype,
-               torch.is_inference_mode_enabled())
+        steps = timesteps if isinstance(timesteps, tuple) else tuple(int(t) for t in timesteps)
+        key = (chunk, steps, z.device, z.dtype, torch.is_inference_mode_enabled())
         stamp = self._weights_stamp()
         entry = self._workspaces.get(key)
         if entry is None or stamp is None or entry[0] != stamp:
-            entry = [stamp, _PackedUnet.of(self, timesteps, chunk), {}]
+            entry = [stamp, _PackedUnet.of(self, torch.tensor(steps), chunk), {}]
             if stamp is not None:
                 self._workspaces[key] = entry
         n = z.shape[0] * repeats
@@ -440,19 +442,16 @@ class _Gemm:
 
     def __init__(self, conv: _ConvGemm, source: _Slot, n: int, like: torch.Tensor):
         window = source.window(conv.kernel, conv.stride, conv.padding)
-        self.source = window
         self.lout = window.shape[1]
         self.cols = like.new_empty(n * self.lout, conv.weight.shape[0])
-        self.cols4 = self.cols.view(window.shape)
         self.out = like.new_empty(n * self.lout, conv.weight.shape[1])
-        self.weight, self.bias = conv.weight, conv.bias
         self.n = n
+        self.fill = functools.partial(self.cols.view(window.shape).copy_, window)
+        self.gemm = _gemm_into(self.out, self.cols, conv.weight, conv.bias)
 
-    def run(self) -> torch.Tensor:
-        self.cols4.copy_(self.source)
-        if self.bias is None:
-            return torch.mm(self.cols, self.weight, out=self.out)
-        return torch.addmm(self.bias, self.cols, self.weight, out=self.out)
+    def run(self) -> None:
+        self.fill()
+        self.gemm()
 
     def channels_first(self) -> torch.Tensor:
         """``out`` as [N, O, L_out] (a view)."""
@@ -462,6 +461,18 @@ class _Gemm:
         """``out`` as [N, O, L_out, 1], a channels-last view: GroupNorm reads it as it is and
         returns channels-last (the [N, O, L_out] transpose would be copied first)."""
         return self.out.view(self.n, self.lout, 1, -1).permute(0, 3, 1, 2)
+
+
+def _gemm_into(out: torch.Tensor, rows: torch.Tensor, weight: torch.Tensor,
+               bias: torch.Tensor | None):
+    """A call writing ``rows @ weight (+ bias)`` into ``out``."""
+    if bias is None:
+        return functools.partial(torch.mm, rows, weight, out=out)
+    return functools.partial(torch.addmm, bias, rows, weight, out=out)
+
+
+def _norm_args(x: torch.Tensor, norm: nn.GroupNorm) -> tuple:
+    return (x, norm.num_groups, norm.weight, norm.bias, norm.eps, False)
 
 
 class _BlockRun:
@@ -479,8 +490,8 @@ class _BlockRun:
         self.mid = _Slot(like.new_zeros(n, cout, length + 2 * pad), pad)
         self.conv1 = _Gemm(block.conv1.conv, source, n, like)
         self.conv2 = _Gemm(block.conv2.conv, self.mid, n, like)
-        self.norm1, self.norm2 = block.conv1.norm, block.conv2.norm
-        self.norm1_in, self.norm2_in = self.conv1.norm_input(), self.conv2.norm_input()
+        self.norm1 = _norm_args(self.conv1.norm_input(), block.conv1.norm)
+        self.norm2 = _norm_args(self.conv2.norm_input(), block.conv2.norm)
         self.mid4, self.dest4 = self.mid.inner.unsqueeze(-1), dest.inner.unsqueeze(-1)
         self.skip = None
         if block.skip is not None:
@@ -488,31 +499,32 @@ class _BlockRun:
             k = block.conv1.conv.kernel
             centre = self.conv1.cols.view(n * length, -1, k)[:, :, k // 2]
             out = like.new_empty(n * length, cout)
-            self.skip = (centre, block.skip.weight, block.skip.bias, out)
+            self.skip = _gemm_into(out, centre, block.skip.weight, block.skip.bias)
             self.skip4 = out.view(n, length, 1, cout).permute(0, 3, 1, 2)
         else:
             self.skip4 = source.inner.unsqueeze(-1)
 
     def run(self, scale1: torch.Tensor | None, shift: torch.Tensor) -> None:
         """scale1 (``1 + scale``; None without FiLM scale) and shift: float [N, cout, 1, 1]."""
-        n1, n2 = self.norm1, self.norm2
-        self.conv1.run()
-        h = torch.group_norm(self.norm1_in, n1.num_groups, n1.weight, n1.bias, n1.eps)
-        F.mish(h, inplace=True)
+        conv1, conv2 = self.conv1, self.conv2
+        conv1.fill()
+        conv1.gemm()
+        h = torch.group_norm(*self.norm1)
+        _mish_(h)
         if scale1 is None:
             torch.add(h, shift, out=self.mid4)
         else:
             torch.addcmul(shift, h, scale1, out=self.mid4)
         if self.skip is not None:
-            cols, weight, bias, out = self.skip
-            if bias is None:
-                torch.mm(cols, weight, out=out)
-            else:
-                torch.addmm(bias, cols, weight, out=out)
-        self.conv2.run()
-        h = torch.group_norm(self.norm2_in, n2.num_groups, n2.weight, n2.bias, n2.eps)
-        F.mish(h, inplace=True)
+            self.skip()
+        conv2.fill()
+        conv2.gemm()
+        h = torch.group_norm(*self.norm2)
+        _mish_(h)
         torch.add(h, self.skip4, out=self.dest4)
+
+
+_mish_ = torch._C._nn.mish_  # F.mish(x, inplace=True) without its Python wrapper
 
 
 class DenoiserWorkspace:
@@ -539,7 +551,7 @@ class DenoiserWorkspace:
         def slot(channels: int, at: int) -> _Slot:
             return _Slot(like.new_zeros(n, channels, at + 2 * pad), pad)
 
-        def halves(first: int, second: int, at: int) -> tuple[_Slot, _Slot]:
+        def halves(first: int, second: int, at: int) -> tuple[_Slot, _Slot, _Slot]:
             full = like.new_zeros(n, first + second, at + 2 * pad)
             return _Slot(full[:, :first], pad), _Slot(full[:, first:], pad), _Slot(full, pad)
 
@@ -551,52 +563,58 @@ class DenoiserWorkspace:
             ups_in.append(halves(cin // 2, cin // 2, at))
             at *= 2
         self.input = slot(packed.action_dim, length)
-        self.steps: list = []  # (kind, ...) in order
+        # The layers in order: ("block", _BlockRun) takes the next block's FiLM; other entries
+        # are a call with its arguments.
+        layers: list[tuple] = []
         source, at = self.input, length
         for i, (first, second, down) in enumerate(g.down):
             cout = first.conv1.conv.weight.shape[1]
-            popped = len(g.down) - 1 - i  # the up level whose skip this level's output is
-            dest = ups_in[popped][1] if 0 <= popped < len(ups_in) and i > 0 else slot(cout, at)
+            # Levels below the top are skips, popped by the up levels bottom first.
+            dest = ups_in[len(g.down) - 1 - i][1] if i > 0 else slot(cout, at)
             a = _BlockRun(first, source, slot(cout, at), n, pad, like)
             b = _BlockRun(second, a.dest, dest, n, pad, like)
-            self.steps += [("block", a), ("block", b)]
+            layers += [("block", a), ("block", b)]
             source = dest
-            if down is not None:
+            if down is not None:  # stride-2 downsampling into the next level's input
                 at //= 2
                 gemm = _Gemm(down, source, n, like)
                 source = slot(cout, at)
-                self.steps.append(("copy", gemm, source))
+                layers.append((_run_and_copy, (gemm, gemm.channels_first(), source.inner)))
         for j, b in enumerate(g.mid):
             cout = b.conv1.conv.weight.shape[1]
             dest = ups_in[0][0] if j == len(g.mid) - 1 and ups_in else slot(cout, at)
-            run = _BlockRun(b, source, dest, n, pad, like)
-            self.steps.append(("block", run))
+            layers.append(("block", _BlockRun(b, source, dest, n, pad, like)))
             source = dest
         for j, (first, second, up) in enumerate(g.up):
             cin = first.conv1.conv.weight.shape[1]
             a = _BlockRun(first, ups_in[j][2], slot(cin, at), n, pad, like)
             b = _BlockRun(second, a.dest, slot(cin, at), n, pad, like)
-            self.steps += [("block", a), ("block", b)]
+            layers += [("block", a), ("block", b)]
             at *= 2
             dest = ups_in[j + 1][0] if j + 1 < len(ups_in) else slot(cin, at)
-            self.steps.append(("up", _Gemm(up, b.dest, n, like), dest))
+            # transposed-conv upsampling: the [N*L, 2*O] rows are (phase, o) per input m
+            gemm = _Gemm(up, b.dest, n, like)
+            phases = gemm.out.view(n, 2 * gemm.lout, -1).transpose(1, 2)
+            layers.append((_run_and_copy, (gemm, phases, dest.inner)))
             source = dest
         self.out_gemm = _Gemm(g.out_layer.conv, source, n, like)
-        self.out_norm = g.out_layer.norm
-        self.out_norm_in = self.out_gemm.norm_input()
+        self.out_norm = _norm_args(self.out_gemm.norm_input(), g.out_layer.norm)
         self.final = g.final
         self.length = length
-        self.blocks = [s[1] for s in self.steps if s[0] == "block"]
+        blocks = [layer[1] for layer in layers if layer[0] == "block"]
+        assert len(blocks) == len(packed.film_slices)
         # FiLM of every step: film[t] [N, total width]; per block views [N, width, 1, 1].
+        # programs[t]: every layer as (call, arguments) with step t's FiLM bound.
         self.film = like.new_empty(len(packed.timesteps), n, packed.step_part.shape[1])
-        self.films = []
+        self.programs = []
         for t in range(len(packed.timesteps)):
-            per_step = []
+            films = []
             for off, width, has_scale in packed.film_slices:
                 part = self.film[t, :, off:off + width, None, None]
-                per_step.append(part.chunk(2, dim=1) if has_scale else (None, part))
-            self.films.append(per_step)
-        assert len(self.blocks) == len(packed.film_slices)
+                films.append(part.chunk(2, dim=1) if has_scale else (None, part))
+            films = iter(films)
+            self.programs.append([(layer[1].run, next(films)) if layer[0] == "block" else layer
+                                  for layer in layers])
 
     def set_condition(self, z: torch.Tensor, repeats: int) -> None:
         """FiLM of every block and step for z float [B, cond_dim], each row used ``repeats``
@@ -611,26 +629,21 @@ class DenoiserWorkspace:
     def __call__(self, sample: torch.Tensor, i: int) -> torch.Tensor:
         k = sample.shape[1]
         self.input.inner[:, :, :k].copy_(sample.transpose(1, 2))
-        films = iter(self.films[i])
-        for step in self.steps:
-            if step[0] == "block":
-                scale1, shift = next(films)
-                step[1].run(scale1, shift)
-            elif step[0] == "copy":  # stride-2 downsampling into the next level's input
-                step[1].run()
-                step[2].inner.copy_(step[1].channels_first())
-            else:  # transposed-conv upsampling: [N*L, 2*O] rows are (phase, o) per input m
-                gemm, dest = step[1], step[2]
-                gemm.run()
-                dest.inner.copy_(gemm.out.view(self.n, 2 * gemm.lout, -1).transpose(1, 2))
+        for call, args in self.programs[i]:
+            call(*args)
         self.out_gemm.run()
-        n = self.out_norm
-        h = torch.group_norm(self.out_norm_in, n.num_groups, n.weight, n.bias, n.eps)
-        F.mish(h, inplace=True)
+        h = torch.group_norm(*self.out_norm)
+        _mish_(h)
         rows = h.permute(0, 2, 3, 1).reshape(self.n * self.length, -1)  # a view (channels-last)
         f = self.final
         out = rows @ f.weight if f.bias is None else torch.addmm(f.bias, rows, f.weight)
         return out.view(self.n, self.length, -1)[:, :k]
+
+
+def _run_and_copy(gemm: _Gemm, result: torch.Tensor, dest: torch.Tensor) -> None:
+    """Run ``gemm`` and copy ``result`` (a view of its output) into ``dest``."""
+    gemm.run()
+    dest.copy_(result)
 
 
 @dataclass
