@@ -231,7 +231,8 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
     within float rounding (tests/models/test_fast_sampling.py). Returns ``module``.
 
     - efficientnet-pytorch's swish (``x * sigmoid(x)``: a custom autograd Function with two
-      kernels and a temporary) becomes ``nn.SiLU``, one fused kernel;
+      kernels and a temporary) becomes ``nn.SiLU(inplace=True)``, one fused kernel writing
+      into the GroupNorm (or squeeze conv) output it follows;
     - a symmetric static "same" padding (an explicit ``ZeroPad2d``: a fill and a copy of the
       whole activation before each conv) becomes the conv's own zero padding;
     - every 1x1 conv (the expansion, projection and squeeze-excitation convs; about half the
@@ -247,7 +248,7 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
     for sub in module.modules():
         for name, child in list(sub.named_children()):
             if isinstance(child, (MemoryEfficientSwish, Swish)):
-                setattr(sub, name, nn.SiLU())
+                setattr(sub, name, nn.SiLU(inplace=True))
         if isinstance(sub, Conv2dStaticSamePadding) and isinstance(sub.static_padding, nn.ZeroPad2d):
             left, right, top, bottom = sub.static_padding.padding
             if left == right and top == bottom and sub.padding == (0, 0):
