@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from xembody.config import ConfigError
@@ -187,14 +188,20 @@ class ImageEncoder(nn.Module):
 
 
 class PointwiseConv2d(nn.Module):
-    """A 1x1, stride-1, ungrouped Conv2d as one GEMM with the pixels as the tall operand:
-    [N*H*W, C] @ [C, O] on the channels-last activations (views both ways, no copy).
+    """A 1x1, stride-1, ungrouped Conv2d that runs as one GEMM with the pixels of the whole
+    batch as the tall operand ([N*H*W, C] @ [C, O] on the channels-last activations, views
+    both ways) where that pays, and as the conv elsewhere.
 
-    At batch 1 and one intra-op thread, PyTorch sends such convs to its native
-    ``slow_conv2d`` (weight-first GEMM over the few pixels of the late stages, e.g. 3x3 or
-    6x6: several times slower); with more threads, to oneDNN. Holds the conv's own weight
+    At one intra-op thread PyTorch sends 1x1 convs to its native ``slow_conv2d``, which runs
+    one GEMM per image: the observation trunk's batch of C+1 frames reads every weight C+1
+    times, and at the late stages (3x3 px, 1392-2304 channels) that took 2-3x the one GEMM
+    over all pixels. Measured per conv at paper-27m's shapes, the GEMM wins from 2 images up
+    when the weight has at least ``MIN_WEIGHT`` entries, and the conv wins for a single image
+    and for the small early-stage weights (fewer Python calls). Holds the conv's own weight
     and bias parameters, so the state dict is unchanged.
     """
+
+    MIN_WEIGHT = 16384
 
     def __init__(self, conv: nn.Conv2d):
         super().__init__()
@@ -203,6 +210,8 @@ class PointwiseConv2d(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, c, h, w = x.shape
+        if n < 2 or self.weight.shape[0] * c < self.MIN_WEIGHT:
+            return F.conv2d(x, self.weight, self.bias)
         rows = x.permute(0, 2, 3, 1).reshape(n * h * w, c)  # a view for channels-last x
         weight = self.weight.view(self.weight.shape[0], c).t()
         out = rows @ weight if self.bias is None else torch.addmm(self.bias, rows, weight)
@@ -235,8 +244,8 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
       into the GroupNorm (or squeeze conv) output it follows;
     - a symmetric static "same" padding (an explicit ``ZeroPad2d``: a fill and a copy of the
       whole activation before each conv) becomes the conv's own zero padding;
-    - every 1x1 conv (the expansion, projection and squeeze-excitation convs; about half the
-      trunk's time at batch 1 with one thread) becomes a :class:`PointwiseConv2d`.
+    - every 1x1 conv (the expansion, projection and squeeze-excitation convs) becomes a
+      :class:`PointwiseConv2d`: one GEMM over all frames' pixels where that pays.
 
     For deployment only (``Policy`` calls it): training keeps the original modules, so
     training numerics do not change. The parameters and the state dict are unchanged.
