@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from xembody.config import ConfigError
@@ -186,14 +187,65 @@ class ImageEncoder(nn.Module):
         return self.proj(self.trunk(x))
 
 
+class PointwiseConv2d(nn.Module):
+    """A 1x1, stride-1, ungrouped Conv2d that runs as one GEMM with the pixels of the whole
+    batch as the tall operand ([N*H*W, C] @ [C, O] on the channels-last activations, views
+    both ways) where that pays, and as the conv elsewhere.
+
+    At one intra-op thread PyTorch sends 1x1 convs to its native ``slow_conv2d``, which runs
+    one GEMM per image: the observation trunk's batch of C+1 frames reads every weight C+1
+    times, and at the late stages (3x3 px, 1392-2304 channels) that took 2-3x the one GEMM
+    over all pixels. Measured per conv at paper-27m's shapes, the GEMM wins from 2 images up
+    when the weight has at least ``MIN_WEIGHT`` entries, and the conv wins for a single image
+    and for the small early-stage weights (fewer Python calls). Holds the conv's own weight
+    and bias parameters, so the state dict is unchanged.
+    """
+
+    MIN_WEIGHT = 16384
+
+    def __init__(self, conv: nn.Conv2d):
+        super().__init__()
+        self.weight = conv.weight
+        self.bias = conv.bias
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, c, h, w = x.shape
+        if n < 2 or self.weight.shape[0] * c < self.MIN_WEIGHT:
+            return F.conv2d(x, self.weight, self.bias)
+        rows = x.permute(0, 2, 3, 1).reshape(n * h * w, c)  # a view for channels-last x
+        weight = self.weight.view(self.weight.shape[0], c).t()
+        out = rows @ weight if self.bias is None else torch.addmm(self.bias, rows, weight)
+        return out.view(n, h, w, -1).permute(0, 3, 1, 2)
+
+
+def _is_pointwise(conv: nn.Module) -> bool:
+    return (isinstance(conv, nn.Conv2d) and conv.kernel_size == (1, 1)
+            and tuple(conv.stride) == (1, 1) and tuple(conv.dilation) == (1, 1)
+            and conv.groups == 1 and conv.padding in ((0, 0), "valid")
+            and conv.padding_mode == "zeros"
+            and isinstance(getattr(conv, "static_padding", nn.Identity()), nn.Identity)
+            and type(conv).forward in (nn.Conv2d.forward, _static_same_forward()))
+
+
+def _static_same_forward():
+    try:
+        from efficientnet_pytorch.utils import Conv2dStaticSamePadding
+    except ImportError:
+        return None
+    return Conv2dStaticSamePadding.forward
+
+
 def prepare_for_inference(module: nn.Module) -> nn.Module:
     """Make the EfficientNet trunks inside ``module`` cheaper to run, in place; same outputs
     within float rounding (tests/models/test_fast_sampling.py). Returns ``module``.
 
     - efficientnet-pytorch's swish (``x * sigmoid(x)``: a custom autograd Function with two
-      kernels and a temporary) becomes ``nn.SiLU``, one fused kernel;
+      kernels and a temporary) becomes ``nn.SiLU(inplace=True)``, one fused kernel writing
+      into the GroupNorm (or squeeze conv) output it follows;
     - a symmetric static "same" padding (an explicit ``ZeroPad2d``: a fill and a copy of the
-      whole activation before each conv) becomes the conv's own zero padding.
+      whole activation before each conv) becomes the conv's own zero padding;
+    - every 1x1 conv (the expansion, projection and squeeze-excitation convs) becomes a
+      :class:`PointwiseConv2d`: one GEMM over all frames' pixels where that pays.
 
     For deployment only (``Policy`` calls it): training keeps the original modules, so
     training numerics do not change. The parameters and the state dict are unchanged.
@@ -205,10 +257,16 @@ def prepare_for_inference(module: nn.Module) -> nn.Module:
     for sub in module.modules():
         for name, child in list(sub.named_children()):
             if isinstance(child, (MemoryEfficientSwish, Swish)):
-                setattr(sub, name, nn.SiLU())
+                setattr(sub, name, nn.SiLU(inplace=True))
         if isinstance(sub, Conv2dStaticSamePadding) and isinstance(sub.static_padding, nn.ZeroPad2d):
             left, right, top, bottom = sub.static_padding.padding
             if left == right and top == bottom and sub.padding == (0, 0):
                 sub.padding = (top, left)
                 sub.static_padding = nn.Identity()
+    for sub in list(module.modules()):
+        if isinstance(sub, EfficientNetTrunk):
+            for parent in list(sub.modules()):
+                for name, child in list(parent.named_children()):
+                    if _is_pointwise(child):
+                        setattr(parent, name, PointwiseConv2d(child))
     return module
