@@ -7,12 +7,18 @@ resized inside ``predict``):
 - ``old``: the code of a baseline commit (``--baseline-ref``, extracted with ``git archive``,
   or ``--baseline-src`` pointing at a checkout's ``src``);
 - ``new``: this checkout, plus ablation rows that switch one change back off:
-  ``new, U-Net plan`` (the denoiser's GEMM route without the workspace: what the workspace
+  ``new, no frame tokens`` (``Policy(frame_tokens=0)``: every frame of every history
+  encoded; what keeping the tokens of frames seen in earlier calls buys), ``new, U-Net plan`` (the denoiser's GEMM route without the workspace: what the workspace
   buys), ``new, reference sampler`` (``unet.forward`` + ``DDPMScheduler.step``: what the
   GEMM route, the workspace and the precomputed DDPM step buy together), ``new, 1x1 convs
   as convs`` (what the EfficientNet 1x1 convs as GEMMs buy) and ``new, no encoder prep``
   (what ``prepare_for_inference`` buys); with ``--compile`` also ``new, compiled encoders``
   (``Policy(compile=True)``, compiled during the warm-up; its compile time is reported).
+
+``--frames`` picks the histories: ``rolling`` (default; a control loop: each call's history
+is the last one shifted by one new camera frame), ``fixed`` (the same frames every call) or
+``fresh`` (all new frames every call: no frame token is ever reused). The frames come from a
+pool of 128 random 640x480 images; the goal image is the same every call.
 
 The parent interleaves the variants in rounds (each round runs ``--per-round`` calls of every
 variant, in rotated order), so load from other processes hits all of them alike; p50/p90 are
@@ -39,13 +45,14 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE_REF = "e6c7175"
-NEW_VARIANTS = ("new", "new, U-Net plan", "new, reference sampler", "new, 1x1 convs as convs",
-                "new, no encoder prep")
+NEW_VARIANTS = ("new", "new, no frame tokens", "new, U-Net plan", "new, reference sampler",
+                "new, 1x1 convs as convs", "new, no encoder prep")
 COMPILED = "new, compiled encoders"
+POOL = 128  # camera frames the histories walk: more than Policy keeps tokens of (64)
 
 
 def make_policy(preset: str, folder: Path, device: str, prepare: bool = True,
-                pointwise: bool = True, compile: bool = False):
+                pointwise: bool = True, compile: bool = False, frame_tokens: bool = True):
     """A Policy around a freshly initialized model (seed 0: the same weights in old and new)."""
     import torch
 
@@ -79,10 +86,14 @@ def make_policy(preset: str, folder: Path, device: str, prepare: bool = True,
     if compile:
         return policy_module.Policy(model.to(device), datasets, torch.device(device), folder,
                                     compile=True)
+    if not frame_tokens:
+        return policy_module.Policy(model.to(device), datasets, torch.device(device), folder,
+                                    frame_tokens=0)
     return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
 
 
-def worker(preset: str, side: str, threads: int | None, compile: bool = False) -> None:
+def worker(preset: str, side: str, threads: int | None, compile: bool = False,
+           frames: str = "rolling") -> None:
     """Serve timing requests on stdin/stdout: ``VARIANT\\tN`` -> a JSON list of N seconds."""
     import functools
 
@@ -96,7 +107,8 @@ def worker(preset: str, side: str, threads: int | None, compile: bool = False) -
     policies = {}
     for v in variants:
         p = make_policy(preset, folder, device, prepare=v != "new, no encoder prep",
-                        pointwise=v != "new, 1x1 convs as convs", compile=v == COMPILED)
+                        pointwise=v != "new, 1x1 convs as convs", compile=v == COMPILED,
+                        frame_tokens=v != "new, no frame tokens")
         if v == "new, reference sampler":
             p.model.sample_actions = functools.partial(p.model.sample_actions, impl="reference")
         if v == "new, U-Net plan":
@@ -104,10 +116,23 @@ def worker(preset: str, side: str, threads: int | None, compile: bool = False) -
         policies[v] = p
     c = policies[variants[0]].config
     rng = np.random.default_rng(0)
-    obs = rng.integers(0, 255, (1, c.num_frames, 480, 640, 3), dtype=np.uint8)
+    # A pool of camera frames; every variant walks it on its own (see --frames).
+    pool = rng.integers(0, 255, (POOL, 480, 640, 3), dtype=np.uint8)
     goal = rng.integers(0, 255, (1, 480, 640, 3), dtype=np.uint8)
+    calls = dict.fromkeys(variants, 0)
 
-    def call(v: str):
+    def history(v: str) -> np.ndarray:
+        i = calls[v]
+        if frames == "fixed":
+            start = 0
+        elif frames == "rolling":
+            start = i
+        else:  # fresh: a whole new history every call
+            start = i * c.num_frames
+        calls[v] += 1
+        return pool[[(start + j) % POOL for j in range(c.num_frames)]][None]
+
+    def call(v: str, obs: np.ndarray):
         out = policies[v].predict(obs, goal, dataset="bridge", num_samples=1, seed=0)
         if device == "cuda":
             torch.cuda.synchronize()
@@ -116,7 +141,7 @@ def worker(preset: str, side: str, threads: int | None, compile: bool = False) -
     first, warmup_s = {}, {}
     for v in variants:
         t0 = time.perf_counter()
-        out = call(v)  # warm-up (and, compiled, the compile)
+        out = call(v, history(v))  # warm-up (and, compiled, the compile)
         warmup_s[v] = round(time.perf_counter() - t0, 1)
         first[v] = {"actions": out.actions.tolist(), "distance": out.distance.tolist(),
                     "embedding": out.embedding.tolist()}
@@ -128,8 +153,9 @@ def worker(preset: str, side: str, threads: int | None, compile: bool = False) -
         v, n = line.rstrip("\n").split("\t")
         times = []
         for _ in range(int(n)):
+            obs = history(v)
             t0 = time.perf_counter()
-            call(v)
+            call(v, obs)
             times.append(time.perf_counter() - t0)
         peak = (torch.cuda.max_memory_allocated() / 2**20 if device == "cuda"
                 else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
@@ -146,11 +172,11 @@ def baseline_src(args: argparse.Namespace) -> Path:
     return out / "src"
 
 
-def start(preset: str, side: str, src: Path, threads: int | None,
-          compile: bool = False) -> tuple[subprocess.Popen, dict]:
+def start(preset: str, side: str, src: Path, threads: int | None, compile: bool = False,
+          frames: str = "rolling") -> tuple[subprocess.Popen, dict]:
     env = os.environ.copy()
     env["PYTHONPATH"] = str(src)
-    cmd = [sys.executable, __file__, "--worker", preset, side]
+    cmd = [sys.executable, __file__, "--worker", preset, side, "--frames", frames]
     if threads:
         cmd += ["--threads", str(threads)]
     if compile and side == "new":
@@ -181,6 +207,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None,
                         help="torch intra-op threads in the workers (default: torch's)")
     parser.add_argument("--ablations", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--frames", choices=("rolling", "fixed", "fresh"), default="rolling",
+                        help="the history of each call: one new camera frame after the last "
+                             "call's (a control loop), the same frames every call, or all new")
     parser.add_argument("--compile", action="store_true",
                         help="also time Policy(compile=True) (compiles in the warm-up: minutes)")
     parser.add_argument("--baseline-ref", default=BASELINE_REF)
@@ -190,7 +219,7 @@ def main() -> None:
     parser.add_argument("--worker", nargs=2, metavar=("PRESET", "SIDE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(*args.worker, args.threads, args.compile)
+        worker(*args.worker, args.threads, args.compile, args.frames)
         return
     old_src = baseline_src(args)
     variants = ["old", *(NEW_VARIANTS if args.ablations else NEW_VARIANTS[:1]),
@@ -198,8 +227,8 @@ def main() -> None:
     rows = []
     print(f"{'preset':<10} {'variant':<28} {'p50 ms':>8} {'p90 ms':>8} {'peak MB':>8} {'vs old':>7}")
     for preset in args.presets:
-        old, old_info = start(preset, "old", old_src, args.threads)
-        new, new_info = start(preset, "new", ROOT / "src", args.threads, args.compile)
+        old, old_info = start(preset, "old", old_src, args.threads, frames=args.frames)
+        new, new_info = start(preset, "new", ROOT / "src", args.threads, args.compile, args.frames)
         procs = {"old": old, **{v: new for v in (*NEW_VARIANTS, COMPILED)}}
         times: dict[str, list[float]] = {v: [] for v in variants}
         peak: dict[str, float] = {}
@@ -237,7 +266,8 @@ def main() -> None:
     result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                           "python": platform.python_version(),
                           "load_average_at_end": os.getloadavg()},
-              "batch": 1, "num_samples": 1, "baseline_ref": args.baseline_ref,
+              "batch": 1, "num_samples": 1, "frames": args.frames,
+              "baseline_ref": args.baseline_ref,
               "rounds": args.rounds, "per_round": args.per_round, "runs": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))

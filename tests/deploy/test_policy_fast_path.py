@@ -72,12 +72,47 @@ def test_predict_at_batch_1_equals_the_unprepared_reference_model(preset):
         assert np.abs(out.actions - actions).max() < ATOL
 
 
-def _policy(preset: str, compile: bool) -> Policy:
+def _policy(preset: str, compile: bool = False, **kwargs) -> Policy:
     torch.manual_seed(0)
     stats = compute_stats("bridge", [np.random.default_rng(0).normal(0, 0.01, (100, 7))])
     return Policy(PolicyModel(get_preset(preset)),
                   {"bridge": TrainedDataset(0, get_spec("bridge"), stats)}, torch.device("cpu"),
-                  compile=compile)
+                  compile=compile, **kwargs)
+
+
+@pytest.mark.parametrize("preset", ["cpu-tiny", "paper-27m"])
+def test_kept_frame_tokens_give_the_outputs_of_encoding_every_frame(preset):
+    # A control loop: the history shifts by one new frame per call (and starts with the first
+    # frame repeated); two histories per call, the second a step behind the first.
+    cached, plain = _policy(preset), _policy(preset, frame_tokens=0)
+    assert plain.frame_tokens is None
+    c = cached.config
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (c.num_frames + 4, 48, 64, 3), dtype=np.uint8)
+    goal = rng.integers(0, 256, (2, 48, 64, 3), dtype=np.uint8)
+    for t in range(4):
+        index = [[max(0, t + 1 - c.context + i) for i in range(c.num_frames)],
+                 [max(0, t - c.context + i) for i in range(c.num_frames)]]
+        obs = frames[np.array(index)]
+        got = cached.predict(obs, goal, dataset="bridge", num_samples=2, seed=t)
+        want = plain.predict(obs, goal, dataset="bridge", num_samples=2, seed=t)
+        assert np.abs(got.embedding - want.embedding).max() < ATOL * max(1.0, np.abs(want.embedding).max())
+        assert np.abs(got.distance - want.distance).max() < ATOL * max(1.0, np.abs(want.distance).max())
+        assert np.abs(got.actions - want.actions).max() < ATOL
+    # Frames 0..4 are distinct; each was encoded once.
+    assert cached.frame_tokens.misses == 5
+    assert cached.frame_tokens.hits == 4 * 2 * c.num_frames - 5
+
+
+def test_frame_tokens_keep_at_most_their_capacity():
+    policy = _policy("cpu-tiny", frame_tokens=3)
+    c = policy.config
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        obs = rng.integers(0, 256, (2, c.num_frames, 32, 32, 3), dtype=np.uint8)
+        policy.predict(obs, None, dataset="bridge", seed=0)
+    assert len(policy.frame_tokens.tokens) == 3
+    assert policy.frame_tokens.hits == 0
 
 
 def test_a_failing_compile_falls_back_to_eager_encoding(monkeypatch, caplog):

@@ -18,6 +18,8 @@ bilinear resize, oldest frame first).
 from __future__ import annotations
 
 import logging
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,29 +104,70 @@ class CompiledEncode:
         self.failed: str | None = None
 
     def __call__(self, obs: torch.Tensor, goal: torch.Tensor | None,
-                 goal_mask: torch.Tensor | None) -> torch.Tensor:
+                 goal_mask: torch.Tensor | None,
+                 obs_tokens: torch.Tensor | None = None) -> torch.Tensor:
         if self.failed is None and obs.shape[0] == 1:
             self.model.check_images(obs, goal, goal_mask)  # bad input: its own error, eagerly
             try:
-                return self.compiled(obs, goal, goal_mask)
+                return self.compiled(obs, goal, goal_mask, obs_tokens)
             except Exception as exc:  # noqa: BLE001 - any backend failure falls back to eager
                 first = str(exc).splitlines()[0] if str(exc) else ""
                 self.failed = f"{type(exc).__name__}: {first}"
                 log.warning("torch.compile of the encoders failed (%s); encoding eagerly",
                             self.failed)
-        return self.model.encode(obs, goal, goal_mask)
+        return self.model.encode(obs, goal, goal_mask, obs_tokens)
+
+
+class FrameTokens:
+    """The observation encoder's token of each recently seen (preprocessed) frame.
+
+    A control loop sends the history t-C..t each step: C of its C+1 frames came in an earlier
+    call, and a frame's token depends on that frame alone, so only new frames are encoded
+    (paper-27m: one EfficientNet-b3 pass instead of six per call). Keyed by the frame's bytes
+    (a dict compares them on a hash match: exact); the least recently used beyond
+    ``capacity`` frames are dropped. ``hits`` / ``misses`` count frames. Thread-safe.
+    """
+
+    def __init__(self, encoder: torch.nn.Module, capacity: int):
+        self.encoder, self.capacity = encoder, capacity
+        self.tokens: OrderedDict[bytes, torch.Tensor] = OrderedDict()
+        self.hits = self.misses = 0
+        self._lock = threading.Lock()
+
+    def __call__(self, frames: np.ndarray, device: torch.device) -> torch.Tensor:
+        """Tokens float [N, D] of frames uint8 [N, H, W, 3]."""
+        keys = [frame.tobytes() for frame in frames]
+        with self._lock:
+            first = {}
+            for i, key in enumerate(keys):
+                if key not in self.tokens:
+                    first.setdefault(key, i)
+            self.misses += len(first)
+            self.hits += len(keys) - len(first)
+            if first:
+                new = self.encoder(torch.from_numpy(frames[list(first.values())]).to(device))
+                self.tokens.update(zip(first, new))
+            out = []
+            for key in keys:
+                self.tokens.move_to_end(key)
+                out.append(self.tokens[key])
+            while len(self.tokens) > self.capacity:
+                self.tokens.popitem(last=False)
+        return torch.stack(out)
 
 
 class Policy:
     """A model, its config and the normalization of every dataset it was trained on.
 
-    ``compile=True`` runs batch-1 encoding through :class:`CompiledEncode` (off by default:
-    minutes of compiling on a small CPU for 10-40% of the encoder's time).
+    ``frame_tokens``: how many frames' observation tokens :class:`FrameTokens` keeps between
+    calls (0: encode every frame of every call). ``compile=True`` runs batch-1 encoding
+    through :class:`CompiledEncode` (off by default: minutes of compiling on a small CPU for
+    10-40% of the encoder's time).
     """
 
     def __init__(self, model: PolicyModel, datasets: dict[str, TrainedDataset],
                  device: torch.device, checkpoint: Path | None = None,
-                 sampling: dict | None = None, compile: bool = False):
+                 sampling: dict | None = None, compile: bool = False, frame_tokens: int = 64):
         # eval mode, and the EfficientNet trunks' inference-only rewrites (fused SiLU, folded
         # padding, 1x1 convs as GEMMs; same outputs within float rounding, docs/deploy.md
         # "What predict costs").
@@ -135,6 +178,8 @@ class Policy:
         self.checkpoint = checkpoint
         self.sampling = sampling or {}  # the training run's data.sampling, as saved
         self._encode = CompiledEncode(self.model) if compile else self.model.encode
+        self.frame_tokens = (FrameTokens(self.model.obs_encoder, frame_tokens)
+                             if frame_tokens > 0 else None)
 
     def trained_goal_range(self, navigation: bool) -> tuple[int, int] | None:
         """(min, max) goal offsets in steps the model was trained on for navigation or arm
@@ -236,7 +281,11 @@ class Policy:
         generator = None
         if seed is not None:
             generator = torch.Generator(device=self.device).manual_seed(seed)
-        z = self._encode(obs_t, goal_t, mask_t)
+        tokens = None
+        if self.frame_tokens is not None:
+            tokens = self.frame_tokens(obs.reshape(-1, *obs.shape[2:]), self.device)
+            tokens = tokens.view(batch, c.num_frames, -1)
+        z = self._encode(obs_t, goal_t, mask_t, tokens)
         if num_samples < 0:
             raise ValueError(f"num_samples: expected >= 0, got {num_samples}")
         if num_samples == 0:

@@ -75,17 +75,23 @@ class PolicyModel(nn.Module):
                 "distance_head": self.distance_head}
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor | None,
-               goal_mask: torch.Tensor | None) -> torch.Tensor:
+               goal_mask: torch.Tensor | None,
+               obs_tokens: torch.Tensor | None = None) -> torch.Tensor:
         """Embedding z float [B, D] of an observation history and goal.
 
         obs uint8 [B, C+1, H, W, 3] (oldest first); goal uint8 [B, H, W, 3]; goal_mask bool [B]
         (True = goal hidden: z then does not depend on the goal image at all). ``goal`` and
         ``goal_mask`` both None hide the goal of every sample (the goal encoder is skipped).
-        Without goal conditioning, goal and goal_mask are ignored.
+        Without goal conditioning, goal and goal_mask are ignored. ``obs_tokens`` float
+        [B, C+1, D]: ``obs_encoder`` of each frame, computed by the caller (e.g. kept from
+        earlier calls: each frame's token depends on that frame only).
         """
         self.check_images(obs, goal, goal_mask)
         b, t, h, w, _ = obs.shape
-        tokens = self.obs_encoder(obs.reshape(b * t, h, w, 3)).view(b, t, -1)
+        if obs_tokens is None:
+            tokens = self.obs_encoder(obs.reshape(b * t, h, w, 3)).view(b, t, -1)
+        else:
+            tokens = obs_tokens
         if self.goal_encoder is None:
             return self.transformer(tokens, None)
         if goal is None:
