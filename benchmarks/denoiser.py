@@ -21,9 +21,7 @@ difference in the JSON). Prints a table and writes ``benchmarks/results/denoiser
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
+import sys
 import time
 from pathlib import Path
 
@@ -32,6 +30,9 @@ import torch
 from torch import nn
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from common import machine, write_result  # noqa: E402
 
 
 class _Gemms(nn.Module):
@@ -112,13 +113,7 @@ def main() -> None:
             compile_s = "" if row["compile_s"] is None else f"{row['compile_s']:.0f}"
             print(f"{preset:<10} {row['route']:<14} {row['ms_p50']:>8.3f} {row['ms_p90']:>8.3f} "
                   f"{row['speedup_vs_plan']:>7.2f}x {compile_s:>10}", flush=True)
-    result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                          "python": platform.python_version(), "torch": torch.__version__,
-                          "load_average_at_end": os.getloadavg()},
-              "batch": 1, "runs": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_result(args.out, {"machine": machine(), "batch": 1, "runs": rows})
 
 
 if __name__ == "__main__":

@@ -31,9 +31,9 @@ actions for seed 0 (max abs differences in the JSON). Prints a table and writes 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -42,6 +42,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from common import machine, write_result  # benchmarks/ is the script's folder
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE_REF = "e6c7175"
@@ -67,29 +69,30 @@ def make_policy(preset: str, folder: Path, device: str, prepare: bool = True,
     actions = np.random.default_rng(0).normal(0, 0.01, (100, 7))
     spec = get_spec("bridge")
     datasets = {"bridge": policy_module.TrainedDataset(0, spec, compute_stats("bridge", [actions]))}
-    if not prepare and hasattr(policy_module, "prepare_for_inference"):
-        real = policy_module.prepare_for_inference
-        policy_module.prepare_for_inference = lambda m: m
-        try:
-            return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
-        finally:
-            policy_module.prepare_for_inference = real
-    if not pointwise:
-        from xembody.models import encoders
-
-        real = encoders._is_pointwise
-        encoders._is_pointwise = lambda conv: False
-        try:
-            return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
-        finally:
-            encoders._is_pointwise = real
+    options = {}
     if compile:
-        return policy_module.Policy(model.to(device), datasets, torch.device(device), folder,
-                                    compile=True)
+        options["compile"] = True
     if not frame_tokens:
+        options["frame_tokens"] = 0
+    with contextlib.ExitStack() as patches:
+        if not prepare and hasattr(policy_module, "prepare_for_inference"):
+            patches.enter_context(_patched(policy_module, "prepare_for_inference", lambda m: m))
+        if not pointwise:
+            from xembody.models import encoders
+
+            patches.enter_context(_patched(encoders, "_is_pointwise", lambda conv: False))
         return policy_module.Policy(model.to(device), datasets, torch.device(device), folder,
-                                    frame_tokens=0)
-    return policy_module.Policy(model.to(device), datasets, torch.device(device), folder)
+                                    **options)
+
+
+@contextlib.contextmanager
+def _patched(owner, name: str, value):
+    real = getattr(owner, name)
+    setattr(owner, name, value)
+    try:
+        yield
+    finally:
+        setattr(owner, name, real)
 
 
 def worker(preset: str, side: str, threads: int | None, compile: bool = False,
@@ -263,15 +266,9 @@ def main() -> None:
         diffs = rows[-len(variants) + 1]["max_abs_diff_vs_old"]  # the "new" row
         print(f"{'':<10} new vs old, seed 0: max |diff| " +
               ", ".join(f"{k} {d:.1e}" for k, d in diffs.items()), flush=True)
-    result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                          "python": platform.python_version(),
-                          "load_average_at_end": os.getloadavg()},
-              "batch": 1, "num_samples": 1, "frames": args.frames,
-              "baseline_ref": args.baseline_ref,
-              "rounds": args.rounds, "per_round": args.per_round, "runs": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_result(args.out, {"machine": machine(), "batch": 1, "num_samples": 1,
+                            "frames": args.frames, "baseline_ref": args.baseline_ref,
+                            "rounds": args.rounds, "per_round": args.per_round, "runs": rows})
 
 
 if __name__ == "__main__":

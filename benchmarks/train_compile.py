@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from common import machine, write_result  # noqa: E402
 
 
 def make_step(model, forward, optimizer, data, noise, timesteps):
@@ -132,13 +131,8 @@ def main() -> None:
         if args.profile:
             print(f"\n{preset}, one eager step:\n{row['profile_eager']}\n"
                   f"{preset}, one compiled step:\n{row['profile_compiled']}", flush=True)
-    result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                          "python": platform.python_version(), "torch": torch.__version__,
-                          "load_average_at_end": os.getloadavg()},
-              "steps": args.steps, "warmup": args.warmup, "runs": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_result(args.out, {"machine": machine(), "steps": args.steps, "warmup": args.warmup,
+                            "runs": rows})
 
 
 if __name__ == "__main__":
