@@ -19,8 +19,10 @@ from xembody.models.unet import ConditionalUnet1D
 ATOL = 1e-5
 
 
-def test_ddpm_step_is_bit_identical_to_diffusers_and_draws_the_same_noise(tiny):
-    head = tiny.action_head
+@pytest.mark.parametrize("prediction", ["epsilon", "sample"])
+def test_ddpm_step_is_bit_identical_to_diffusers_and_draws_the_same_noise(tiny_cfg, prediction):
+    head = PolicyModel(tiny_cfg.replace(diffusion_prediction=prediction)).action_head
+    assert head.scheduler.config.prediction_type == prediction
     for t, step in zip(head.scheduler.timesteps, head.ddpm_steps, strict=True):
         eps, x = torch.randn(3, 8, 7), 2 * torch.randn(3, 8, 7)  # |x| > 1: the clip matters
         g_ref, g_new = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
@@ -134,11 +136,13 @@ def test_denoiser_workspace_refuses_autograd_and_is_not_copied():
     assert unet.state_dict().keys() == copy.deepcopy(unet).state_dict().keys()
 
 
-@pytest.mark.parametrize("preset", ["cpu-tiny", "cpu-small"])
+@pytest.mark.parametrize("preset,prediction", [("cpu-tiny", "epsilon"), ("cpu-small", "epsilon"),
+                                               ("cpu-small", "sample")])
 @pytest.mark.parametrize("batch,samples", [(1, 1), (1, 4), (3, 1), (2, 3)])
-def test_fast_sampling_equals_the_reference_loop_for_a_fixed_seed(preset, batch, samples):
+def test_fast_sampling_equals_the_reference_loop_for_a_fixed_seed(preset, prediction, batch,
+                                                                  samples):
     torch.manual_seed(0)
-    model = PolicyModel(get_preset(preset)).eval()
+    model = PolicyModel(get_preset(preset).replace(diffusion_prediction=prediction)).eval()
     z = torch.randn(batch, model.config.embed_dim)
     outs, next_draw = {}, {}
     with torch.inference_mode():

@@ -217,3 +217,22 @@ def test_state_dict_round_trips_through_safetensors(tiny, tiny_cfg, make_batch, 
         a1 = tiny.sample_actions(z1, 2, torch.Generator().manual_seed(0))
         a2 = other.sample_actions(z2, 2, torch.Generator().manual_seed(0))
     assert torch.equal(z1, z2) and torch.equal(a1, a2)
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "sample"])
+def test_diffusion_loss_compares_the_predicted_noise_or_chunk(tiny_cfg, prediction):
+    # Known answer: the head's loss is the squared error of the U-Net's output against the
+    # drawn noise (epsilon) or against the clean chunk (sample), at the given step.
+    torch.manual_seed(0)
+    head = PolicyModel(tiny_cfg.replace(diffusion_prediction=prediction)).action_head
+    z = torch.randn(2, tiny_cfg.embed_dim)
+    actions = torch.rand(2, tiny_cfg.chunk, 7) * 2 - 1
+    noise = torch.randn(2, tiny_cfg.chunk, 7)
+    steps = torch.tensor([0, 7])
+    with torch.no_grad():
+        loss = head.loss(z, actions, noise=noise, steps=steps)
+        noisy = head.scheduler.add_noise(actions, noise, steps)
+        output = head.unet(noisy, steps, z)
+    target = actions if prediction == "sample" else noise
+    assert loss.shape == (2, tiny_cfg.chunk, 7)
+    assert torch.allclose(loss, (output - target) ** 2, atol=1e-6)

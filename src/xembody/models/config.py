@@ -73,7 +73,9 @@ class ModelConfig:
         film_scale: FiLM with scale and shift (True) or shift only (False, the NoMaD setting).
         step_embed_dim: width of the sinusoidal diffusion-step embedding.
         diffusion_iters: DDPM steps for training and sampling (squaredcos_cap_v2 schedule,
-            epsilon prediction, predicted sample clipped to [-1, 1]).
+            predicted sample clipped to [-1, 1]).
+        diffusion_prediction: what the denoiser predicts, ``epsilon`` (the noise: Diffusion
+            Policy, NoMaD and the paper) or ``sample`` (the clean action chunk).
         noise_draws: (noise, step) draws per sample in the diffusion loss, all sharing one
             encoder pass: the CPU prototype reused each image batch for 4 draws, since the
             encoders cost far more than the denoiser.
@@ -107,6 +109,7 @@ class ModelConfig:
     film_scale: bool = True
     step_embed_dim: int = 128
     diffusion_iters: int = 10
+    diffusion_prediction: Literal["epsilon", "sample"] = "epsilon"
     noise_draws: int = 1
     num_bins: int = 256
     discrete_sampling: Literal["argmax", "sample"] = "argmax"

@@ -1,8 +1,9 @@
 """The diffusion action head: a conditional 1-D U-Net trained and sampled with DDPM.
 
 Noise schedule and sampling steps come from ``diffusers.DDPMScheduler`` (squaredcos_cap_v2,
-epsilon prediction, predicted sample clipped to [-1, 1]), with as many inference steps as
-training steps (10 in every preset).
+predicted sample clipped to [-1, 1]), with as many inference steps as training steps (10 in
+every preset). The denoiser predicts the noise (``epsilon``, Diffusion Policy's and NoMaD's
+choice) or the clean chunk itself (``sample``); see :class:`DiffusionHead`.
 
 Sampling runs the scheduler's arithmetic itself: :class:`DDPMStep` reads every coefficient
 of ``DDPMScheduler.step`` from the scheduler once and applies the same float32 operations in
@@ -27,11 +28,13 @@ from xembody.models.unet import ConditionalUnet1D
 
 @dataclass(frozen=True)
 class DDPMStep:
-    """One ``DDPMScheduler.step`` (epsilon prediction, clipped, fixed_small variance) with its
-    coefficients precomputed as Python floats (each the float32 value diffusers computes).
+    """One ``DDPMScheduler.step`` (epsilon or sample prediction, clipped, fixed_small variance)
+    with its coefficients precomputed as Python floats (each the float32 value diffusers
+    computes).
 
-    ``x_prev = c_orig * clip((x - sqrt_beta * eps) / sqrt_alpha) + c_sample * x + sigma * noise``
-    with noise drawn only when ``timestep > 0``, as in diffusers.
+    ``x_prev = c_orig * clip(x0) + c_sample * x + sigma * noise`` with noise drawn only when
+    ``timestep > 0``, as in diffusers; ``x0`` is the denoiser's output itself when
+    ``predicts_sample``, else ``(x - sqrt_beta * eps) / sqrt_alpha``.
     """
 
     timestep: int
@@ -41,12 +44,13 @@ class DDPMStep:
     c_sample: float
     sigma: float
     clip: float | None
+    predicts_sample: bool = False
 
     @classmethod
     def from_scheduler(cls, scheduler: DDPMScheduler, t: torch.Tensor) -> DDPMStep:
         """The coefficients ``scheduler.step`` uses at step ``t``, by its own float32 ops."""
         c = scheduler.config
-        if (c.prediction_type != "epsilon" or c.thresholding
+        if (c.prediction_type not in ("epsilon", "sample") or c.thresholding
                 or c.variance_type not in ("fixed_small", None)):
             raise NotImplementedError(f"DDPMStep: unsupported scheduler config {dict(c)}")
         prev_t = scheduler.previous_timestep(t)
@@ -65,12 +69,16 @@ class DDPMStep:
             c_sample=float(current_alpha_t ** 0.5 * beta_prod_t_prev / beta_prod_t),
             sigma=float(sigma),
             clip=float(c.clip_sample_range) if c.clip_sample else None,
+            predicts_sample=c.prediction_type == "sample",
         )
 
-    def __call__(self, eps: torch.Tensor, sample: torch.Tensor,
+    def __call__(self, output: torch.Tensor, sample: torch.Tensor,
                  generator: torch.Generator | None = None) -> torch.Tensor:
-        """x_{t-1} float [N, K, A] from the predicted noise and x_t (both [N, K, A])."""
-        pred = (sample - self.sqrt_beta_prod * eps) / self.sqrt_alpha_prod
+        """x_{t-1} float [N, K, A] from the denoiser's output and x_t (both [N, K, A])."""
+        if self.predicts_sample:
+            pred = output
+        else:
+            pred = (sample - self.sqrt_beta_prod * output) / self.sqrt_alpha_prod
         if self.clip is not None:
             pred = pred.clamp(-self.clip, self.clip)
         prev = self.c_orig * pred + self.c_sample * sample
@@ -84,12 +92,22 @@ class DDPMStep:
 
 
 class DiffusionHead(nn.Module):
-    """Denoising-diffusion action head over a [K, A] chunk, conditioned on z [B, D]."""
+    """Denoising-diffusion action head over a [K, A] chunk, conditioned on z [B, D].
+
+    ``prediction``: what the denoiser outputs and the loss compares, ``epsilon`` (the noise)
+    or ``sample`` (the clean chunk). With few diffusion steps most training draws are so noisy
+    that a noise-predicting loss barely depends on the chunk, so its small entries (a
+    navigation waypoint's sideways part) are learnt slowly; a sample-predicting loss weighs
+    the chunk's error at every step (docs/model.md measures both).
+    """
 
     def __init__(self, dim: int, chunk: int, action_dim: int, unet_dims: tuple[int, ...],
                  kernel: int, groups: int, step_dim: int, film_scale: bool, iters: int,
-                 noise_draws: int = 1):
+                 noise_draws: int = 1, prediction: Literal["epsilon", "sample"] = "epsilon"):
         super().__init__()
+        if prediction not in ("epsilon", "sample"):
+            raise ValueError(f"prediction: expected 'epsilon' or 'sample', got {prediction!r}")
+        self.prediction = prediction
         self.chunk, self.action_dim, self.noise_draws = chunk, action_dim, noise_draws
         self.unet = ConditionalUnet1D(action_dim, dim, unet_dims, kernel, groups, step_dim,
                                       film_scale)
@@ -98,7 +116,7 @@ class DiffusionHead(nn.Module):
         with torch.device("cpu"):
             self.scheduler = DDPMScheduler(num_train_timesteps=iters,
                                            beta_schedule="squaredcos_cap_v2", clip_sample=True,
-                                           prediction_type="epsilon")
+                                           prediction_type=prediction)
             self.scheduler.set_timesteps(iters)
             self.ddpm_steps = [DDPMStep.from_scheduler(self.scheduler, t)
                                for t in self.scheduler.timesteps]
@@ -107,7 +125,8 @@ class DiffusionHead(nn.Module):
     def loss(self, z: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor | None = None,
              steps: torch.Tensor | None = None,
              generator: torch.Generator | None = None) -> torch.Tensor:
-        """Noise-prediction squared error per action entry, float [B, K, A].
+        """Squared error of the denoiser's output (the noise, or the clean chunk when
+        ``prediction`` is ``sample``) per action entry, float [B, K, A].
 
         actions float [B, K, A] in [-1, 1]. Each sample gets ``noise_draws`` = n (noise, step)
         draws, all conditioned on the same z, and the error is averaged over them. ``noise``
@@ -135,8 +154,10 @@ class DiffusionHead(nn.Module):
                              f"1), got {list(steps.shape)}")
         noise, steps = noise.reshape(b * n, k, a), steps.reshape(b * n)
         cond = self.unet.condition(z).repeat_interleave(n)
-        noisy = self.scheduler.add_noise(actions.repeat_interleave(n, dim=0), noise, steps)
-        err = (self.unet(noisy, steps, cond) - noise) ** 2
+        clean = actions.repeat_interleave(n, dim=0)
+        noisy = self.scheduler.add_noise(clean, noise, steps)
+        target = clean if self.prediction == "sample" else noise
+        err = (self.unet(noisy, steps, cond) - target) ** 2
         return err.view(b, n, k, a).mean(dim=1)
 
     def sample(self, z: torch.Tensor, num_samples: int,

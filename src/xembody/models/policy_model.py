@@ -62,7 +62,8 @@ class PolicyModel(nn.Module):
         if c.head == "diffusion":
             self.action_head = DiffusionHead(c.embed_dim, c.chunk, ACTION_DIM, c.unet_dims,
                                              c.unet_kernel, c.unet_groups, c.step_embed_dim,
-                                             c.film_scale, c.diffusion_iters, c.noise_draws)
+                                             c.film_scale, c.diffusion_iters, c.noise_draws,
+                                             c.diffusion_prediction)
         else:
             self.action_head = DiscreteHead(c.embed_dim, c.chunk, ACTION_DIM, c.num_bins,
                                             c.discrete_sampling)
