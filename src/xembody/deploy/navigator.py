@@ -87,8 +87,8 @@ class NavigatorConfig:
         lost_distance: predicted steps at or above which every candidate must read, on
             ``lost_patience`` consecutive steps, for the navigator to search the nodes ahead
             (point 5 of the module docstring); None (the default, NoMaD's behaviour) never
-            searches. Set it below what the head reads for far nodes: with goals 0-20 and far
-            goals, far nodes read about 15, so 14 (docs/eval.md, layer 6).
+            searches. Set it just below what the head reads for far nodes, about the top of
+            its goal range (a value tried: docs/eval.md, "Why the hallway fails", layer 6).
         lost_patience: consecutive lost steps before the search (ours: 2).
         search_ahead: followed nodes after the localized one that the lost search covers;
             None searches up to the goal.
