@@ -241,12 +241,15 @@ class TopologicalNavigator:
                              f"images are {list(mapped)} (camera {self.map.camera!r}); record "
                              "the map with the camera and image size the robot navigates with")
         obs = self.history.push(image)
+        # distances to the window around the localized node (point 1 of the module
+        # docstring; lo, hi and _at are positions in self._nodes)
         last = len(self._nodes) - 1
         lo, hi = max(0, self._at - cfg.radius), min(last, self._at + cfg.radius)
         distances = self._distances(obs, lo, hi)
         previous = self._at
         searched = self._lost(distances)
         if searched:
+            # lost (point 5): read the nodes ahead instead; jump only to one that reads near
             lo = self._at
             hi = last if cfg.search_ahead is None else min(last, self._at + cfg.search_ahead)
             distances = self._distances(obs, lo, hi)
@@ -255,20 +258,26 @@ class TopologicalNavigator:
                 self._at = lo + best
                 self._switch_streak = 0
         else:
+            # hysteresis (point 2): the node may move either way
             self._localize(lo, distances)
         candidates = self._nodes[lo:hi + 1]
+        # subgoal (point 3): the localized node, or the next once it reads close
         node_distance = distances[self._at - lo]
         target = min(self._at + int(node_distance < cfg.close_threshold), last)
-        if self._at < previous:
+        if self._at < previous:  # moved back: the subgoal follows it back
             self._sub = target
-        else:
+        else:  # never back, never more than one node ahead of the localized node
             self._sub = min(max(self._sub, target), self._at + 1, last)
+        # goal (point 4): the final node in the window and close on goal_patience steps in
+        # a row; latched until reset()
         final_distance = float(distances[-1]) if hi == last else None
         if final_distance is not None and final_distance < cfg.close_threshold:
             self._goal_streak += 1
         else:
             self._goal_streak = 0
         self.reached = self.reached or self._goal_streak >= cfg.goal_patience
+        # waypoints (point 6) towards the subgoal image: a second predict, skipped once
+        # reached or when the caller only localizes
         waypoint, waypoints = np.zeros(2), None
         if sample and not self.reached:
             waypoints = self._waypoints(obs)
