@@ -81,11 +81,11 @@ class CompiledEncode:
     compiled code as constants) for batch-1 calls; other batch sizes run eagerly, so a caller
     that encodes many map nodes at once does not recompile per size.
 
-    Compiling takes tens of seconds (cpu-small) to minutes (paper-27m) on a 2-core CPU, on
-    the first batch-1 call; measured at batch 1 with one thread it made ``encode`` 1.1x
-    (cpu-small) and 1.4x (paper-27m) faster (docs/deploy.md). A compile or run that fails (no
-    C++ compiler, a backend error) logs a warning and every later call runs eagerly
-    (``failed`` says why). The model's weights must not change afterwards.
+    Compiling happens on the first batch-1 call and takes tens of seconds (cpu-small) to
+    minutes (paper-27m) on a small CPU; what it saves is in docs/deploy.md ("What predict
+    costs"). A compile or run that fails (no C++ compiler, a backend error) logs a warning
+    and every later call runs eagerly (``failed`` says why). The model's weights must not
+    change afterwards.
     """
 
     def __init__(self, model: PolicyModel):
@@ -152,7 +152,7 @@ class Policy:
     ``frame_tokens``: how many frames' observation tokens :class:`FrameTokens` keeps between
     calls (0: encode every frame of every call). ``compile=True`` runs batch-1 encoding
     through :class:`CompiledEncode` (off by default: minutes of compiling on a small CPU for
-    10-40% of the encoder's time).
+    a modest share of the encoder's time, docs/deploy.md "What predict costs").
     """
 
     def __init__(self, model: PolicyModel, datasets: dict[str, TrainedDataset],
