@@ -34,8 +34,8 @@ class Prim:
     half length); ``fromto`` (a capsule's end points) replaces ``pos`` and ``size[1:]``.
     ``solid`` geoms collide and block; the others are looks only. ``facing`` (the unit xy
     normal of its face towards the room) marks a non-solid thin box as a decal: only that face
-    is drawn, as a one-sided quad mesh (on the CPU renderer a textured box costs about 4x a
-    textured quad, and scenes carry dozens of decals)."""
+    is drawn, as a one-sided quad mesh (far cheaper on the CPU renderer than a textured box,
+    and scenes carry dozens of decals; docs/sim.md, "Speed (mobile robots)")."""
 
     type: str
     pos: tuple[float, float, float]
@@ -200,13 +200,13 @@ class Scene:
                 texrepeat=look.repeat, texuniform=look.uniform, specular=0.05, shininess=0.1,
                 emission=look.emission or None, rgba=look.rgba)
         # coarse tessellation: round shapes and the floor's render grid (the plane's third size)
-        # dominate the CPU renderer's time otherwise (about 4x slower at the defaults)
+        # dominate the CPU renderer's time otherwise (docs/sim.md, "Speed (mobile robots)")
         quality = mjcf.root.find("visual/quality")
         quality.set("numslices", "10")
         quality.set("numstacks", "6")
         # one quad per box face instead of 4 x 4: walls, furniture and decals are boxes, the
         # lights are directional (a flat face is lit evenly), and the CPU renderer's time per
-        # box falls by about half (locobot indoor forward camera 1010 -> 1690 frames/s); not
+        # box falls by about half (docs/sim.md, "Speed (mobile robots)"); not
         # where an arm's wrist camera looks at surfaces from centimetres (per-vertex specular
         # over one quad is visibly flatter there: the plate of the wrist goal image dims)
         quality.set("numquads", "4" if self.family in CLOSE_UP_FAMILIES else "1")

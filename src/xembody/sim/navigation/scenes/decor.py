@@ -12,9 +12,8 @@ whose designs never appear in a training layout.
 Decals are thin non-solid boxes 4 mm proud of the wall, turned so that their texture reads
 the right way round from the room (MuJoCo maps a face-spanning texture mirrored on a box's
 +y and -x faces). They carry ``facing`` (the normal towards the room), so the scene draws
-only their room face, as a one-sided quad mesh: a textured box costs the CPU renderer about
-4x a textured quad, and a layout carries dozens of decals (same look, mean pixel change under
-0.1 of 255).
+only their room face, as a one-sided quad mesh: the same look, and a layout carries dozens of
+decals, each far cheaper to render than a textured box (docs/sim.md, "Speed (mobile robots)").
 """
 
 from __future__ import annotations
@@ -131,9 +130,9 @@ def decorate_office(scene: Scene, plan: Floorplan, *, height: float, thickness: 
                     decals: float = 0.9, rugs: float = 0.0) -> dict:
     """Texture an office floor plan: floor, a wall style per cell (a corridor changes look
     along its length), decals on ``decals`` of the full walls, a flooring of its own in
-    ``rugs`` of the cells (none by default: measured, floor patches in front of a low camera
-    change shape with every step and raise the aliasing measure, 19.5% -> 22.9% in
-    ``eval_hallway`` layout 0). Returns ``material_of`` for :meth:`Floorplan.walls` under ``"walls"``."""
+    ``rugs`` of the cells (none by default: floor patches in front of a low camera change
+    shape with every step and raise the aliasing measure; docs/sim.md, "Scenes"). Returns
+    ``material_of`` for :meth:`Floorplan.walls` under ``"walls"``."""
     rng = texture_rng(scene)
     scene.floor = floor_material(scene, rng)
     zones: dict = {}
