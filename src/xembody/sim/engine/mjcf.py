@@ -47,8 +47,8 @@ class Mjcf:
         timestep: physics step in seconds.
         offscreen: largest off-screen render size (width, height) in pixels.
         near_clip: near clipping plane as a fraction of the model's extent.
-        shadows: MuJoCo's default 4096 shadow map renders at about 25 frames/s on a CPU; without
-            it 500-1,600 frames/s, so shadows are off unless asked for.
+        shadows: draw shadows (a 2048 shadow map); off by default, as a shadow map costs the
+            CPU renderer most of its frame rate (docs/sim.md, "Speed").
     """
 
     def __init__(self, name: str, *, timestep: float = 0.002, offscreen: tuple[int, int] = (512, 512),

@@ -42,7 +42,7 @@ from xembody.sim.manipulation.expert import ScriptedExpert, finger_target
 from xembody.sim.manipulation.scenes import FIXTURE_PREFIXES, build_room
 from xembody.sim.manipulation.tasks import TaskState, make_task
 
-TIMESTEP = 0.004  # s; 0.002 gives the same expert success at 60% of the speed
+TIMESTEP = 0.004  # s, physics step (why not 2 ms: docs/sim.md, "Speed")
 MAX_TILT = 0.6  # radians between the gripper axis and the vertical
 WINDUP = 0.03  # the target never runs further than this ahead of the gripper (m)
 
