@@ -22,8 +22,9 @@ class DataError(ValueError):
     """Bad or unreadable input data. The message names the file, episode and key."""
 
 
-# Robot camera frames are at most a few megapixels; a 12000 x 12000 JPEG took 10.8 s and 2 GB to
-# decode (PIL only warns up to twice its own 89-megapixel limit).
+# Robot camera frames are at most a few megapixels; a larger one is refused from its header,
+# before decoding costs seconds and gigabytes (docs/reliability.md, "Dataset files"; PIL only
+# warns up to twice its own 89-megapixel limit).
 MAX_FRAME_PIXELS = 50_000_000
 
 

@@ -2,12 +2,12 @@
 
 A navigation policy is deployed with a map recorded on one run and driven on another: the
 goal images come from the map's run, the history from the robot's. Trained only on pairs from
-one trajectory, the distance head matches frames of one run (docs/eval.md, layer 7). Where a
-dataset's trajectories share a world frame, a training goal can instead be a frame of ANOTHER
-trajectory taken where this one is ``k`` steps later (within a radius and a heading), labelled
-``k`` steps, with this trajectory's actions: the place is the same, the run is not. Of each
-other run's frames there, the one nearest along the heading is taken, so the label holds to
-about half a step.
+one trajectory, the distance head matches frames of one run (docs/eval.md, "Why the hallway
+fails", layers 7-8). Where a dataset's trajectories share a world frame, a training goal can
+instead be a frame of ANOTHER trajectory taken where this one is ``k`` steps later (within a
+radius and a heading), labelled ``k`` steps, with this trajectory's actions: the place is the
+same, the run is not. Of each other run's frames there, the one nearest along the heading is
+taken, so the label holds to about half a step.
 
 Which trajectories share a frame is a fact of the recording, not of any format, so it lives
 in a sidecar beside the trajectories, ``places.json``::
