@@ -97,6 +97,9 @@ def add_office(scene: Scene, plan: Floorplan, rng, *, clutter: float, height: fl
 
 
 def build_indoor(seed: int, rng) -> Scene:
+    """An office floor: a maze of corridors on a lattice of cells, with loops, doorways and open
+    rooms, cluttered along the walls (``route_length`` 6-22 m)."""
+    # the lattice: nx x ny square cells; a passage is a pair of neighbours with no wall between
     nx, ny = int(rng.integers(4, 7)), int(rng.integers(3, 6))
     cell = float(rng.uniform(2.3, 3.1))
     cells = {(i, j) for i in range(nx) for j in range(ny)}
@@ -114,10 +117,11 @@ def build_indoor(seed: int, rng) -> Scene:
         passages.add(frozenset((c, n)))
         seen.add(n)
         stack.append(n)
+    # every neighbour pair in a fixed order, so the draws below do not hang on set order
     pairs = [frozenset((c, (c[0] + 1, c[1]))) for c in cells if (c[0] + 1, c[1]) in cells]
     pairs += [frozenset((c, (c[0], c[1] + 1))) for c in cells if (c[0], c[1] + 1) in cells]
     pairs.sort(key=lambda p: sorted(p))
-    for p in pairs:  # loops
+    for p in pairs:  # loops: a few more openings, so a route has more than one way round
         if p not in passages and rng.random() < 0.15:
             passages.add(p)
     rooms = []
@@ -129,6 +133,7 @@ def build_indoor(seed: int, rng) -> Scene:
             for b in block:
                 if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1:
                     passages.add(frozenset((a, b)))
+    # narrow a fifth of the passages to a doorway (its width, m), never inside an open room
     doors = {}
     for p in sorted(passages, key=lambda p: sorted(p)):
         if rng.random() < 0.2 and not any(set(p) <= set(b) for b in rooms):
@@ -137,7 +142,8 @@ def build_indoor(seed: int, rng) -> Scene:
     scene = Scene("indoor", seed, plan.bounds(0.3), 0.1, route_length=(6.0, 22.0),
                   description=f"office floor, {nx} x {ny} cells of {cell:.1f} m")
     sky_and_sun(scene, rng, indoor=True)
-    scene.allowed = plan.contains
+    scene.allowed = plan.contains  # the occupancy grid blocks everything outside the building
+    # walls, decals, ceiling and wall-side clutter; the rooms' cells stay clear for the tables
     room_cells = {c for b in rooms for c in b}
     add_office(scene, plan, rng, clutter=0.55, skip=room_cells)
     for block in rooms:  # a meeting table in each open room
