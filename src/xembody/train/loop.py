@@ -329,11 +329,13 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
     model_config, sampling = config.model_config(), config.sampling_config()
     mixture = Mixture(MixtureConfig.from_file(config.mixture_path()), sampling,
                       skip_bad=config.data.skip_bad)
+    # per rank: samples per micro-batch and micro-batches per optimizer step
     micro, accum = _micro_batching(config, runtime.world_size)
 
     # the model, EMA, optimizer and schedule: fresh, or where the checkpoint left them
     learner = Learner.create(config, model_config, runtime)
     step, position, changes = 0, 0, []
+    # a killed save leaves a temporary folder, never a checkpoint; remove those first
     if runtime.is_main and (removed := clean_stale_temp_dirs(ckpt_root)):
         log.info("removed %d unfinished checkpoint folder(s) of a killed run in %s",
                  removed, ckpt_root)
@@ -343,12 +345,12 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
                                               model_config, allow_config_change)
         if runtime.is_main:
             log.info("resumed from %s at step %d", ckpt_root / "last", step)
-    learner.wrap(config, runtime)
+    learner.wrap(config, runtime)  # after the resume: DDP and compile see the loaded weights
 
     # the data stream, from the sampler position the run has reached
     cached = prepare_frame_cache(mixture, config, runtime, progress=progress)
     workers = config.data.num_workers
-    if workers == "auto":
+    if workers == "auto":  # from the cache a sample is a few copies: no worker processes
         workers = 0 if cached else 2
     if runtime.is_main:
         log.info("data: %s, %d loader worker(s) per rank",
@@ -370,6 +372,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
     last_path = None
     window = _Window()
     learner.model.train()
+    # stop_after ends this invocation early; the LR schedule still runs to config.steps
     stop_at = config.steps if stop_after is None else min(config.steps, step + stop_after)
     while step < stop_at:
         # 1. this step's micro-batches, the wait for them timed
@@ -391,6 +394,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
             logger.log(metrics, step)
             window = _Window()
         if config.val_every and step % config.val_every == 0 or step == config.steps:
+            # the EMA weights on held-out episodes, on rank 0; the other ranks wait
             if runtime.is_main and any(ix.entries["val"] for ix in mixture.indexes):
                 val = {f"val/{k}": v for k, v in
                        validate(learner.ema.module, mixture, config, runtime, micro).items()}
@@ -398,6 +402,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
                 metrics.update(val)
             if runtime.world_size > 1:
                 dist.barrier()
+        # also at the end and where stop_after stops, so that resume=True can continue
         if config.ckpt_every and step % config.ckpt_every == 0 or step in (config.steps, stop_at):
             last_path = save(step, position)
     if bar is not None:
