@@ -377,3 +377,30 @@ def test_a_camera_image_of_another_size_than_the_map_is_refused(scripted):
         nav.step(np.zeros((16, 16, 3), np.uint8))
     assert policy.calls == []  # refused before any prediction
     assert nav.step(np.zeros((8, 8, 3), np.uint8)).node == 0
+
+
+def test_waypoints_follow_the_first_sample_or_the_samples_mean(scripted):
+    class Scattered(scripted):
+        """Sample s of every chunk is the scripted one shifted s * 0.1 m to the left."""
+
+        def predict(self, *args, **kwargs):
+            out = super().predict(*args, **kwargs)
+            if out.waypoints is not None:
+                shift = 0.1 * np.arange(out.waypoints.shape[1])
+                out.waypoints[..., 1] += shift[None, :, None]
+            return out
+
+    raw = np.zeros((8, 7))
+    raw[:, 2] = -1.0  # one waypoint spacing forward per step
+    policy = Scattered(chunk_fn=lambda i, obs, goal: np.repeat(raw[None], len(obs), 0),
+                       distance_fn=lambda obs, goal: np.full(len(goal), 10.0), spacing=0.5)
+    first = TopologicalNavigator(policy, make_map(3), NavigatorConfig(dataset="nav"))
+    mean = TopologicalNavigator(policy, make_map(3), NavigatorConfig(dataset="nav",
+                                                                     waypoints="mean"))
+    image = np.zeros((8, 8, 3), np.uint8)
+    np.testing.assert_allclose(first.step(image).waypoint, [1.5, 0.0], atol=1e-6)
+    step = mean.step(image)
+    np.testing.assert_allclose(step.waypoint, [1.5, 0.35], atol=1e-6)  # mean of 0, 0.1 .. 0.7
+    assert step.waypoints.shape == (8, 8, 2)  # every sample is still reported
+    with pytest.raises(ConfigError, match=r"waypoints: expected one of \['first', 'mean'\]"):
+        NavigatorConfig(dataset="nav", waypoints="median")

@@ -38,6 +38,10 @@ def register(subparsers) -> None:
                    help="navigation: predicted steps under which a map node counts as reached "
                         "(default 3, NoMaD's); a head whose reading of the node it stands on "
                         "is higher (`xembody model probe-distance`, g = 0) needs more")
+    p.add_argument("--waypoints", choices=["first", "mean"], default="first",
+                   help="navigation: follow the first of the 8 sampled waypoint chunks "
+                        "(default, NoMaD's) or their mean (steadier while the head's samples "
+                        "still scatter)")
     p.add_argument("--oracle", choices=["waypoints", "distances"],
                    help="navigation, with --agent policy: take this output from the true state "
                         "instead of the checkpoint, to see which fails in closed loop: "
@@ -76,7 +80,8 @@ def cmd_eval(args) -> int:
     spec = AgentSpec(args.agent, checkpoint=args.checkpoint, dataset=args.dataset,
                      camera=args.camera, node_spacing_s=args.node_spacing,
                      lost_distance=args.lost_distance, search_ahead=args.search_ahead,
-                     close_threshold=args.close_threshold, oracle=args.oracle)
+                     close_threshold=args.close_threshold, waypoints=args.waypoints,
+                     oracle=args.oracle)
     try:
         tasks = select_tasks(suite_tasks(args.suite), args.task)
     except ValueError as exc:

@@ -46,7 +46,9 @@ The navigator's logic per step (defaults in :class:`NavigatorConfig`):
    (``sampling.navigation_far_goal_prob``), whose far label is the top of its goal range.
 6. **Waypoints.** ``num_samples`` (NoMaD: 8) chunks towards the subgoal image; the waypoint
    ``waypoint_index`` (NoMaD: 2, i.e. 3 steps ahead) of the first sample is the one to follow
-   (NoMaD takes the first of its samples, which are exchangeable draws).
+   (NoMaD takes the first of its samples, which are exchangeable draws), or of their mean
+   (``waypoints="mean"``): a head whose draws still scatter widely steers by its mean rather
+   than by one draw's noise, at the cost of averaging two ways around an obstacle into one.
 """
 
 from __future__ import annotations
@@ -65,6 +67,8 @@ from xembody.deploy.robot import FrameHistory, Robot, observe, policy_transform
 
 log = logging.getLogger(__name__)
 
+WAYPOINT_CHOICES = ("first", "mean")  # which of the sampled chunks the robot follows
+
 @dataclass
 class NavigatorConfig:
     """Navigator settings; the NoMaD defaults unless noted (see the module docstring).
@@ -80,6 +84,8 @@ class NavigatorConfig:
             the subgoal moves on; also the goal-reached threshold (NoMaD 3).
         num_samples: waypoint chunks sampled per step (NoMaD 8).
         waypoint_index: which waypoint of the chunk to follow, 0 = the first (NoMaD 2).
+        waypoints: which chunk to follow, ``first`` (the first sample, NoMaD) or ``mean`` (the
+            mean of the ``num_samples`` samples; point 6 of the module docstring).
         switch_margin: steps by which another node must beat the localized one (ours: 1.0).
         switch_patience: consecutive steps it must do so before the node moves (ours: 2).
         goal_patience: consecutive steps the final node must be within ``close_threshold``
@@ -104,6 +110,7 @@ class NavigatorConfig:
     close_threshold: float = 3.0
     num_samples: int = 8
     waypoint_index: int = 2
+    waypoints: str = "first"
     switch_margin: float = 1.0
     switch_patience: int = 2
     goal_patience: int = 3
@@ -128,6 +135,9 @@ class NavigatorConfig:
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f"{name}: out of range, got {getattr(self, name)!r}")
+        if self.waypoints not in WAYPOINT_CHOICES:
+            raise ConfigError(f"waypoints: expected one of {list(WAYPOINT_CHOICES)}, got "
+                              f"{self.waypoints!r}")
 
     def __post_init__(self):
         self.validate()
@@ -281,7 +291,8 @@ class TopologicalNavigator:
         waypoint, waypoints = np.zeros(2), None
         if sample and not self.reached:
             waypoints = self._waypoints(obs)
-            waypoint = waypoints[0, cfg.waypoint_index]
+            chunk = waypoints[0] if cfg.waypoints == "first" else waypoints.mean(axis=0)
+            waypoint = chunk[cfg.waypoint_index]
         return NavigationStep(node=self.node, subgoal=self.subgoal, candidates=candidates,
                               distances=distances, final_distance=final_distance,
                               searched=searched, reached=self.reached, waypoint=waypoint,

@@ -40,6 +40,8 @@ class AgentSpec:
         search_ahead: followed nodes that search covers (``NavigatorConfig.search_ahead``).
         close_threshold: predicted steps under which a node counts as reached
             (``NavigatorConfig.close_threshold``, NoMaD 3).
+        waypoints: ``first`` (NoMaD) or ``mean``: which sampled chunk the robot follows
+            (``NavigatorConfig.waypoints``).
         oracle: navigation only, for ``policy``: take this output from the oracle instead of
             the checkpoint, ``waypoints`` (the distance head localizes, the true route drives)
             or ``distances`` (the true pose localizes, the action head drives), to tell which
@@ -59,6 +61,7 @@ class AgentSpec:
     lost_distance: float | None = None
     search_ahead: int | None = None
     close_threshold: float = 3.0
+    waypoints: str = "first"
     oracle: str | None = None
     device: str = "cpu"
 
@@ -71,7 +74,8 @@ class AgentSpec:
     def label(self) -> str:
         if self.kind == "policy":
             oracle = f" + oracle {self.oracle}" if self.oracle else ""
-            return f"policy ({self.checkpoint}){oracle}"
+            mean = ", mean waypoints" if self.waypoints == "mean" else ""
+            return f"policy ({self.checkpoint}{mean}){oracle}"
         return self.kind
 
     @property
