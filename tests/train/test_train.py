@@ -243,6 +243,39 @@ def test_validation_reports_each_domain(tmp_path):
                 float(distance[rows].abs().mean()), rel=1e-5)
 
 
+class HalfTurnPolicy(ZeroPolicy):
+    """Predicts half of the labels' sideways motion: its turn gain is 0.5 by construction."""
+
+    def __init__(self, labels):
+        super().__init__()
+        self.labels = iter(labels)
+
+    def sample_actions(self, z, num_samples, generator=None):
+        label = next(self.labels)
+        out = torch.zeros(z.shape[0], num_samples, 8, 7)
+        out[..., 1] = 0.5 * label[:, None, :, 1]
+        out[..., 2] = 3.0  # forward motion does not enter the gain
+        return out
+
+
+def test_validation_turn_gain_is_the_slope_of_sideways_motion(tmp_path):
+    from xembody.data.loader import make_loader
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.train.loop import Runtime, validate
+
+    cfg = config(tmp_path, "val_samples=24")
+    mixture = Mixture(MixtureConfig.from_file(cfg.mixture_path()), cfg.sampling_config())
+    loader, _ = make_loader(mixture, 8, seed=cfg.seed, split="val", num_samples=24)
+    labels = [b["actions"] for b in loader]
+    policy = HalfTurnPolicy([a for a in labels for _ in ("goal", "no_goal")])
+    out = validate(policy, mixture, cfg, Runtime(0, 1, 0, torch.device("cpu"), None), 8)
+    assert out["navigation/turn_gain_goal"] == pytest.approx(0.5, rel=1e-5)
+    assert out["navigation/turn_gain_no_goal"] == pytest.approx(0.5, rel=1e-5)
+    assert "turn_gain_goal" not in out and "manipulation/turn_gain_goal" not in out
+    out = validate(ZeroPolicy(), mixture, cfg, Runtime(0, 1, 0, torch.device("cpu"), None), 8)
+    assert out["navigation/turn_gain_goal"] == 0.0
+
+
 class GoalShadePolicy(ZeroPolicy):
     """Reads the goal image's mean grey level as the distance."""
 

@@ -29,6 +29,7 @@ from xembody.data.registry.spec import (
 
 ACTION_DIM = 7  # the width of the unified action, defined here only
 GRIPPER = 6
+SIDEWAYS = 1  # where a navigation waypoint's leftward motion sits (see the module docstring)
 
 
 # Physically impossible input is refused with the episode and step, never clipped or averaged in:
@@ -173,7 +174,7 @@ def waypoint_deltas(positions: np.ndarray, yaw: np.ndarray, t: int, count: int) 
 def navigation_to_unified(deltas: np.ndarray, spacing: float) -> np.ndarray:
     """Robot-frame waypoint deltas [..., 2] (metres) -> unified actions [..., 7]: ``(0, y, -x, 0...)/spacing``."""
     out = np.zeros(deltas.shape[:-1] + (ACTION_DIM,), dtype=np.float32)
-    out[..., 1] = deltas[..., 1] / spacing
+    out[..., SIDEWAYS] = deltas[..., 1] / spacing
     out[..., 2] = -deltas[..., 0] / spacing
     return out
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 
+from xembody.data.alignment import SIDEWAYS
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture
 from xembody.data.registry.spec import DOMAINS
@@ -30,6 +31,12 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
     (:mod:`xembody.data.places`), ``distance_mae_place`` and ``navigation/distance_mae_place``
     are the distance MAE, goal shown, with the goal image taken from ANOTHER held-out run at
     the place (what a map is to the run navigating by it), over ``val_samples`` more samples.
+
+    ``navigation/turn_gain_goal`` and ``navigation/turn_gain_no_goal`` (navigation samples
+    only): the least-squares slope of the sampled chunk's summed sideways motion (unified dim
+    1, over unpadded steps) on the label's, ``sum(pred * label) / sum(label^2)``. 1 = the head
+    turns as much as the data does, 0 = it drives straight whatever the data does; a sampling
+    draw's scatter averages out of the slope, so one draw per sample measures it.
     """
     model.eval()
     own = mixture.with_sampling(navigation_place_goal_prob=0.0)
@@ -54,9 +61,14 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
                 distance = model.predict_distance(z).float()
             err = ((actions - batch["actions"]) ** 2).mean(-1)
             dist_err = (distance - batch["distance"]).abs()
+            turn = (actions[..., SIDEWAYS] * valid).sum(1)
+            turn_label = (batch["actions"][..., SIDEWAYS] * valid).sum(1)
             for prefix, rows in groups:
                 add(f"{prefix}action_mse_{name}", err[valid & rows[:, None]].sum())
                 add(f"{prefix}distance_mae_{name}", dist_err[rows].sum())
+                if prefix == "navigation/":
+                    add(f"{prefix}turn_cross_{name}", (turn * turn_label)[rows].sum())
+                    add(f"{prefix}turn_square_{name}", (turn_label ** 2)[rows].sum())
         for prefix, rows in groups:
             add(f"{prefix}steps", (valid & rows[:, None]).sum())
             add(f"{prefix}samples", rows.sum())
@@ -68,6 +80,9 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
                                                  / max(1.0, sums[f"{prefix}steps"]))
             out[f"{prefix}distance_mae_{name}"] = (sums[f"{prefix}distance_mae_{name}"]
                                                    / max(1.0, sums[f"{prefix}samples"]))
+            if sums.get(f"{prefix}turn_square_{name}", 0.0) > 0:
+                out[f"{prefix}turn_gain_{name}"] = (sums[f"{prefix}turn_cross_{name}"]
+                                                    / sums[f"{prefix}turn_square_{name}"])
     if mixture.has_place_goals("val"):
         out.update(_place_distance_error(model, mixture, config, runtime, batch_size))
     model.train()
