@@ -103,6 +103,11 @@ def register(subparsers) -> None:
                         "different runs show the same places, as a map and a later run do "
                         "(for sampling.navigation_place_goal_prob; default 1: a layout per "
                         "trajectory)")
+    p.add_argument("--route-spread", type=_non_negative, default=0.0, metavar="METRES",
+                   help="GNM robots, with --runs-per-route: each later run of a route drives "
+                        "up to this far beside it (drawn per run, narrowed where the free "
+                        "space is), so the runs pass its places apart all along it, as a robot "
+                        "that strays from a map's route does (default 0: on the route)")
     p.add_argument("--keep-failures", action="store_true",
                    help="also keep episodes whose expert failed (flagged in episode_metadata)")
     p.add_argument("--episodes-per-shard", type=_positive, default=100,
@@ -203,7 +208,8 @@ def cmd_record(args) -> int:
 
 def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
-                        ("--runs-per-route", args.runs_per_route != 1)):
+                        ("--runs-per-route", args.runs_per_route != 1),
+                        ("--route-spread", args.route_spread)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
 
@@ -237,8 +243,11 @@ def _record_mobile(args):
     else:
         if args.gps_rate_hz is not None:
             raise ValueError("--gps-rate-hz: only the car records GPS")
+        if args.route_spread and args.runs_per_route < 2:
+            raise ValueError("--route-spread: spreads the later runs of a route; needs "
+                             "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
-                 "runs_per_route": args.runs_per_route}
+                 "runs_per_route": args.runs_per_route, "route_spread": args.route_spread}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

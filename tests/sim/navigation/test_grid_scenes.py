@@ -88,6 +88,27 @@ def test_costmap_prefers_the_middle_of_a_corridor():
     assert path[0, 1] == pytest.approx(0.55) and path[:, 1].max() >= 0.9
 
 
+def test_offset_path_shifts_left_tapers_at_the_ends_and_narrows_where_blocked():
+    blocked = np.zeros((30, 100), dtype=bool)  # x 0-10 m, y 0-3 m, walls at the long sides
+    blocked[[0, -1], :] = True
+    blocked[20:, 45:55] = True  # a pillar from the north wall: the corridor narrows at x 4.5-5.5
+    grid = occ.OccupancyGrid(blocked, (0.0, 0.0), 0.1)
+    cm = occ.CostMap.build(grid, 0.3, 0.3)
+    path = np.stack([np.linspace(1.0, 9.0, 81), np.full(81, 1.5)], axis=1)  # eastwards
+    left = occ.offset_path(path, cm, 0.6, taper=1.0, window=0.2)
+    assert left.shape == path.shape and np.allclose(left[:, 0], path[:, 0])
+    at = {x: int(round((x - 1.0) / 0.1)) for x in (1.0, 1.5, 3.0, 5.0, 7.0, 9.0)}
+    assert left[at[1.0], 1] == pytest.approx(1.5) and left[at[9.0], 1] == pytest.approx(1.5)
+    assert left[at[1.5], 1] == pytest.approx(1.5 + 0.3, abs=0.02)  # half way up the ramp
+    assert left[at[3.0], 1] == pytest.approx(2.1) and left[at[7.0], 1] == pytest.approx(2.1)
+    # beside the pillar (free up to y 1.7) the shift shrinks to the largest that stays free
+    assert 1.5 <= left[at[5.0], 1] <= 1.7 + 1e-9
+    assert cm.allows(left).all()
+    right = occ.offset_path(path, cm, -0.6, taper=1.0, window=0.2)
+    assert right[at[5.0], 1] == pytest.approx(0.9)  # the south side is open
+    assert np.array_equal(occ.offset_path(path, cm, 0.0), path)
+
+
 @pytest.mark.parametrize("family", SCENES)
 def test_every_scene_is_seeded_compiles_and_has_a_sensible_grid(family):
     a, b, c = make_scene(family, 5), make_scene(family, 5), make_scene(family, 6)

@@ -177,3 +177,32 @@ def test_gallery_shows_the_mobile_robots_and_their_grids(tmp_path):
     table = (tmp_path / "nav" / "aliasing.md").read_text()
     assert f"| go1 | trail | {own.nodes} | {own.aliased} |" in table
     assert not list(tmp_path.rglob(".*tmp*"))
+
+
+def test_cli_route_spread_drives_later_runs_beside_the_route(tmp_path, capsys):
+    from xembody.sim.navigation.grid import polyline_distance
+    from xembody.sim.navigation.record import route_offset
+
+    assert route_offset(0, 2, 0.5) == 0.0 and route_offset(2, 2, 0.5) == 0.0  # group firsts
+    offsets = [route_offset(s, 4, 0.5) for s in range(1, 400) if s % 4]
+    assert max(np.abs(offsets)) <= 0.5 and min(offsets) < -0.4 and max(offsets) > 0.4
+    assert route_offset(5, 4, 0.5) == route_offset(5, 4, 0.5)  # from the seed alone
+    assert route_offset(5, 4, 0.0) == 0.0
+
+    args = ["sim", "record", "--embodiment", "locobot", "--task", "indoor", "--episodes", "4",
+            "--image-size", "16", "--runs-per-route", "2"]
+    assert main([*args, "--route-spread", "0.4", "--out", str(tmp_path)]) == 0
+    folder = tmp_path / "sim_locobot_indoor"
+    assert json.loads((folder / "sim_info.json").read_text())["route_spread"] == 0.4
+    reader = GnmReader(folder)
+    poses = {int(r.episode_id.split("_")[1]): reader.read(r).steps["position"]
+             for refs in reader.splits().values() for r in refs}
+    for first, later in ((0, 1), (2, 3)):
+        gap = np.median(polyline_distance(poses[later], poses[first]))
+        wanted = abs(route_offset(later, 2, 0.4))
+        # beside the route by about its offset (less where the free space narrows it)
+        assert 0.5 * wanted - 0.05 < gap < wanted + 0.1, (later, gap, wanted)
+    capsys.readouterr()
+    assert main([*args[:-2], "--route-spread", "0.4", "--out", str(tmp_path / "x")]) == 2
+    assert "--route-spread: spreads the later runs of a route; needs --runs-per-route" in (
+        capsys.readouterr().err)

@@ -202,6 +202,10 @@ class CostMap:
         k = int(np.argmin(d))
         return int(cand[k, 0] + lo_i), int(cand[k, 1] + lo_j)
 
+    def allows(self, xy) -> np.ndarray:
+        """Whether points ``xy`` [..., 2] lie in the grid's free space and in this map's."""
+        return self.grid.free_at(xy) & self.free[self.grid.cell(xy)]
+
     def segment_free(self, a, b) -> bool:
         """Whether the straight segment from ``a`` to ``b`` (m) stays in free cells."""
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -327,6 +331,37 @@ def smooth(path: np.ndarray, costmap: CostMap, passes: int = 30, weight: float =
     for _ in range(passes):
         target = out.copy()
         target[1:-1] += weight * (out[:-2] + out[2:] - 2 * out[1:-1])
-        ok = costmap.grid.free_at(target) & costmap.free[costmap.grid.cell(target)]
+        ok = costmap.allows(target)
         out[ok] = target[ok]
     return out
+
+
+def offset_path(path: np.ndarray, costmap: CostMap, offset: float, taper: float = 1.0,
+                window: float = 1.0) -> np.ndarray:
+    """``path`` [N, 2] shifted ``offset`` metres to its left (negative: right), where free.
+
+    Each point moves along the path's left normal by the largest of ``offset`` x (1, 3/4, 1/2,
+    1/4, 0) that lands in a free cell; the shift ramps from 0 over the first and last
+    ``taper`` metres (a run still starts at its start and ends at its goal) and is averaged
+    over ``window`` metres of path, so it narrows smoothly through a doorway instead of
+    jumping. Returns a new [N, 2] float64 array (``path`` itself when ``offset`` is 0).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    if offset == 0 or len(path) < 3:
+        return path.copy()
+    tangent = np.gradient(path, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)  # left of the direction
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    ramp = np.clip(np.minimum(s, s[-1] - s) / max(taper, 1e-9), 0.0, 1.0)
+    shift = np.zeros(len(path))
+    for fraction in (0.25, 0.5, 0.75, 1.0):  # the largest fraction that stays free wins
+        ok = costmap.allows(path + (fraction * offset * ramp)[:, None] * normal)
+        shift[ok] = fraction * offset
+    step = max(float(np.mean(np.diff(s))), 1e-9)
+    half = max(1, int(round(0.5 * window / step)))
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    shift = np.convolve(np.pad(shift, half, mode="edge"), kernel, mode="valid") * ramp
+    # the average may reach into a blocked neighbour's smaller shift: never past a free one
+    shift[~costmap.allows(path + shift[:, None] * normal)] = 0.0
+    return path + shift[:, None] * normal

@@ -95,6 +95,7 @@ class NavRecordConfig:
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
+    route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -107,6 +108,11 @@ class NavRecordConfig:
         if not (isinstance(self.runs_per_route, int) and self.runs_per_route >= 1):
             raise ValueError(f"runs_per_route: must be an integer >= 1, got "
                              f"{self.runs_per_route!r}")
+        if not self.route_spread >= 0:
+            raise ValueError(f"route_spread: must be >= 0 m, got {self.route_spread}")
+        if self.route_spread and self.runs_per_route < 2:
+            raise ValueError("route_spread: spreads the later runs of a route; needs "
+                             "runs_per_route >= 2")
 
     def make_env(self):
         return NavigationEnv(self.embodiment, self.task, image_size=self.image_size,
@@ -115,7 +121,9 @@ class NavRecordConfig:
 
     def record(self, env, seed: int) -> dict:
         return record_trajectory(env, seed, excursion_rate=self.excursion_rate,
-                                 options=route_options(env, seed, self.runs_per_route))
+                                 options=route_options(env, seed, self.runs_per_route),
+                                 path_offset=route_offset(seed, self.runs_per_route,
+                                                          self.route_spread))
 
 
 ROUTE_START_NOISE = (0.15, 0.1)  # m, rad: a later run's start off the route's (as map_env's)
@@ -145,6 +153,16 @@ def route_options(env, seed: int, runs_per_route: int) -> dict:
     return {"layout_seed": first, "start": noisy, "goal": goal.copy()}
 
 
+def route_offset(seed: int, runs_per_route: int, spread: float) -> float:
+    """Metres to the left (negative: right) of its route that run ``seed`` drives: 0 for the
+    first run of a group (the one a map would be), else uniform in ``[-spread, spread]`` from
+    the seed, so a route's runs pass its places up to ``spread`` apart all along it, not only
+    near the start (the expert narrows the offset where the free space does)."""
+    if spread == 0 or seed % runs_per_route == 0:
+        return 0.0
+    return float(np.random.default_rng([seed, 0x0FF5E7]).uniform(-spread, spread))
+
+
 @functools.lru_cache(maxsize=1)  # a worker records a group's runs one after another
 def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
     """Start pose and goal of the route of seed ``first`` (planned as for its own run)."""
@@ -153,17 +171,18 @@ def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
-                      options: dict | None = None) -> dict:
+                      options: dict | None = None, path_offset: float = 0.0) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second, see
-    :mod:`.expert`; ``options`` as :meth:`~.env.NavigationEnv.reset`'s); its 4 Hz frames and
-    true poses.
+    :mod:`.expert`; ``options`` as :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m
+    beside the planned path, see :meth:`~.env.NavigationEnv.make_expert`); its 4 Hz frames
+    and true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
     "images": uint8 [T, H, W, 3], "episode_metadata": {seed, success, collisions,
     length_m, layout_seed}}``; ``success`` = the goal was reached without a collision.
     """
     obs, info = env.reset(seed=seed, options=options)
-    expert = env.make_expert(excursion_rate=excursion_rate)
+    expert = env.make_expert(excursion_rate=excursion_rate, path_offset=path_offset)
     images, poses, speeds = [obs["image"]], [info["pose"]], [0.0]
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
@@ -192,7 +211,8 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
-            "runs_per_route": config.runs_per_route, "seed_start": seed_start,
+            "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
+            "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
@@ -230,13 +250,15 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        workers: int = 1, seed_start: int = 0,
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
-                       runs_per_route: int = 1, keep_failures: bool = False,
-                       overwrite: bool = False, progress: bool = True) -> Path:
+                       runs_per_route: int = 1, route_spread: float = 0.0,
+                       keep_failures: bool = False, overwrite: bool = False,
+                       progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
     data, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
-    layout's route, see :func:`route_options`); returns the dataset folder.
+    layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
+    later run of it drives at most, see :func:`route_offset`); returns the dataset folder.
 
     ``places.json`` (:mod:`xembody.data.places`) groups the trajectories by layout: the poses
     of one layout's runs share its frame."""
@@ -244,7 +266,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate, runs_per_route)
+                             redraw_rate, runs_per_route, route_spread)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
