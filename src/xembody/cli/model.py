@@ -83,6 +83,65 @@ def register(subparsers) -> None:
                             "navigator's next followed node at 1 s spacing)")
     steer.set_defaults(func=_probe_steering)
 
+    val = sub.add_parser(
+        "validate",
+        help="a checkpoint's validation figures on held-out episodes, as training logs them",
+        description="Run training's validation on a checkpoint's EMA weights: action MSE, "
+                    "distance MAE (goal shown and hidden, per domain), the distance to another "
+                    "held-out run's frame of the place, and navigation's turn gain "
+                    "(docs/training.md). Uses the checkpoint's own training config and "
+                    "mixture unless --config / --mixture name others.")
+    val.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
+    val.add_argument("--config", help="training YAML whose data and sampling to use (default: "
+                                      "the checkpoint's own)")
+    val.add_argument("--mixture", help="mixture YAML (default: the training config's)")
+    val.add_argument("--samples", type=int, default=512,
+                     help="held-out samples (default 512; training uses val_samples)")
+    val.add_argument("--batch", type=int, default=64, help="batch size (default 64)")
+    val.add_argument("--out", help="also write the figures as JSON to this file")
+    val.add_argument("--json", action="store_true", help="print JSON")
+    val.set_defaults(func=_validate)
+
+
+def _validate(args) -> int:
+    import torch
+
+    from xembody.atomic import write_json_atomic
+    from xembody.config import ConfigError, from_dict
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.deploy.policy import Policy
+    from xembody.train import checkpoint as ckpt
+    from xembody.train.config import TrainConfig
+    from xembody.train.runtime import Runtime
+    from xembody.train.validation import validate
+
+    if args.samples < 1:
+        raise ConfigError(f"--samples: must be >= 1, got {args.samples}")
+    policy = Policy.from_pretrained(args.checkpoint)
+    saved = ckpt.read_config(policy.checkpoint)
+    try:
+        config = (TrainConfig.from_file(args.config) if args.config
+                  else from_dict(TrainConfig, saved["train"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{policy.checkpoint / ckpt.CONFIG_FILE}: no training config to "
+                          f"validate with ({exc}); pass --config") from None
+    config.val_samples = args.samples
+    mixture = Mixture(MixtureConfig.from_file(args.mixture or config.mixture_path()),
+                      config.sampling_config())
+    runtime = Runtime(0, 1, 0, torch.device("cpu"), None)
+    metrics = validate(policy.model, mixture, config, runtime, args.batch)
+    result = {"checkpoint": str(policy.checkpoint), "step": saved.get("step"),
+              "samples": args.samples, "metrics": metrics}
+    if args.out:
+        write_json_atomic(args.out, result)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(f"{policy.checkpoint} (step {saved.get('step')}), {args.samples} held-out samples")
+    for key, value in sorted(metrics.items()):
+        print(f"  {key:<40} {value:.4f}")
+    return 0
+
 
 def _summary(args) -> int:
     from xembody.config import apply_overrides, from_dict, to_dict
