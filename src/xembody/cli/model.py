@@ -103,10 +103,20 @@ def register(subparsers) -> None:
     val.set_defaults(func=_validate)
 
 
+def _emit_json(args, result: dict) -> bool:
+    """Write ``result`` to ``--out`` if given; print it and return True with ``--json``."""
+    from xembody.atomic import write_json_atomic
+
+    if args.out:
+        write_json_atomic(args.out, result)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    return bool(args.json)
+
+
 def _validate(args) -> int:
     import torch
 
-    from xembody.atomic import write_json_atomic
     from xembody.config import ConfigError, from_dict
     from xembody.data.mixture import Mixture, MixtureConfig
     from xembody.deploy.policy import Policy
@@ -132,10 +142,7 @@ def _validate(args) -> int:
     metrics = validate(policy.model, mixture, config, runtime, args.batch)
     result = {"checkpoint": str(policy.checkpoint), "step": saved.get("step"),
               "samples": args.samples, "metrics": metrics}
-    if args.out:
-        write_json_atomic(args.out, result)
-    if args.json:
-        print(json.dumps(result, indent=1))
+    if _emit_json(args, result):
         return 0
     print(f"{policy.checkpoint} (step {saved.get('step')}), {args.samples} held-out samples")
     for key, value in sorted(metrics.items()):
@@ -157,7 +164,6 @@ def _summary(args) -> int:
 
 
 def _embedding(args) -> int:
-    from xembody.atomic import write_json_atomic
     from xembody.config import ConfigError
     from xembody.data.mixture import Mixture, MixtureConfig
     from xembody.deploy.policy import Policy
@@ -177,10 +183,7 @@ def _embedding(args) -> int:
                               datasets=args.dataset)
     result = {"checkpoint": str(policy.checkpoint), "mixture": args.mixture,
               "split": args.split, "rows": rows}
-    if args.out:
-        write_json_atomic(args.out, result)
-    if args.json:
-        print(json.dumps(result, indent=1))
+    if _emit_json(args, result):
         return 0
     print(f"{'dataset':<32} {'episodes':>8} {'pairs':>6} {'steps':>9} {'R2 in-sample':>13} "
           f"{'R2 held-out':>12}")
@@ -214,15 +217,13 @@ def _probe_arguments(parser, layouts: int) -> None:
 def _run_probe(args, config, probe, render) -> int:
     """Load the checkpoint, run ``probe(policy, config)``, write ``--out``, print the table
     (``render``) or ``--json``."""
-    from xembody.atomic import write_json_atomic
     from xembody.deploy.policy import Policy
 
     config.validate()
     policy = Policy.from_pretrained(args.checkpoint)
     result = probe(policy, config, progress=not args.json)
-    if args.out:
-        write_json_atomic(args.out, result)
-    print(json.dumps(result, indent=1) if args.json else render(result))
+    if not _emit_json(args, result):
+        print(render(result))
     return 0
 
 
