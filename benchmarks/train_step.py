@@ -12,6 +12,11 @@ Each (preset, variant) runs in its own process so peak memory is its own. Prints
 writes JSON.
 
     python benchmarks/train_step.py [--presets cpu-tiny cpu-small paper-27m] [--out ...]
+    python benchmarks/train_step.py --presets cpu-small --sweep noise_draws=1,2,4 \
+        --set diffusion_prediction=sample --variants engineered
+
+``--set KEY=VALUE`` changes a model config field of every preset; ``--sweep KEY=V1,V2,..``
+runs each value in turn (one process each), so a setting's cost per step is read in one run.
 """
 
 from __future__ import annotations
@@ -45,7 +50,8 @@ def synthetic_batch(config, batch: int, device):
     return {key: v.to(device) for key, v in out.items()}
 
 
-def run_one(preset: str, variant: str, batch: int, steps: int, compile_model: bool) -> dict:
+def run_one(preset: str, variant: str, batch: int, steps: int, compile_model: bool,
+            overrides: list[str] = ()) -> dict:
     import torch
 
     from xembody.models.config import get_preset
@@ -53,6 +59,11 @@ def run_one(preset: str, variant: str, batch: int, steps: int, compile_model: bo
 
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     config = get_preset(preset)
+    if overrides:
+        from xembody.config import apply_overrides, from_dict, to_dict
+        from xembody.models.config import ModelConfig
+
+        config = from_dict(ModelConfig, apply_overrides(to_dict(config), list(overrides)))
     torch.manual_seed(0)
     model = PolicyModel(config).to(device)
     engineered = variant == "engineered"
@@ -94,7 +105,8 @@ def run_one(preset: str, variant: str, batch: int, steps: int, compile_model: bo
             "device_name": torch.cuda.get_device_name() if device.type == "cuda" else "cpu",
             "ms_per_step": round(ms, 1), "samples_per_s": round(batch / (ms / 1000), 1),
             "peak_memory_mb": round(peak, 1), "threads": torch.get_num_threads(),
-            "params": sum(p.numel() for p in model.parameters())}
+            "params": sum(p.numel() for p in model.parameters()),
+            "overrides": list(overrides)}
 
 
 def main() -> None:
@@ -104,22 +116,35 @@ def main() -> None:
     parser.add_argument("--batch", type=int, help="batch per step (default 64 for cpu-*, 8 otherwise)")
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--compile", action="store_true", help="also torch.compile the engineered variant")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="model config override for every run")
+    parser.add_argument("--sweep", metavar="KEY=V1,V2",
+                        help="run every preset and variant once per value of this field")
+    parser.add_argument("--variants", nargs="+", default=["plain", "engineered"],
+                        choices=["plain", "engineered"])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/train_step.json"))
     parser.add_argument("--one", nargs=2, metavar=("PRESET", "VARIANT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         preset, variant = args.one
         batch = args.batch or DEFAULT_BATCH.get(preset, 8)
-        print(json.dumps(run_one(preset, variant, batch, args.steps, args.compile)))
+        print(json.dumps(run_one(preset, variant, batch, args.steps, args.compile,
+                                 args.overrides)))
         return
+    sweep = [[]]
+    if args.sweep:
+        key, _, values = args.sweep.partition("=")
+        sweep = [[f"{key}={v}"] for v in values.split(",") if v]
 
     rows = []
-    print(f"{'preset':<11} {'variant':<11} {'batch':>5} {'ms/step':>9} {'samples/s':>10} "
-          f"{'peak MB':>9} {'speed-up':>9}")
-    for preset in args.presets:
+    print(f"{'preset':<11} {'variant':<11} {'setting':<22} {'batch':>5} {'ms/step':>9} "
+          f"{'samples/s':>10} {'peak MB':>9} {'speed-up':>9}")
+    for preset, extra in ((p, e) for p in args.presets for e in sweep):
         by_variant = {}
-        for variant in ("plain", "engineered"):
+        for variant in args.variants:
             cmd = [sys.executable, __file__, "--one", preset, variant, "--steps", str(args.steps)]
+            for kv in args.overrides + extra:
+                cmd += ["--set", kv]
             if args.batch:
                 cmd += ["--batch", str(args.batch)]
             if args.compile:
@@ -135,8 +160,10 @@ def main() -> None:
             if variant == "engineered" and "plain" in by_variant:
                 row["speedup_vs_plain"] = round(by_variant["plain"]["ms_per_step"] / row["ms_per_step"], 2)
                 speed = f"{row['speedup_vs_plain']:.2f}x"
-            print(f"{preset:<11} {variant:<11} {row['batch']:>5} {row['ms_per_step']:>9.1f} "
-                  f"{row['samples_per_s']:>10.1f} {row['peak_memory_mb']:>9.0f} {speed:>9}")
+            setting = ",".join(extra) or "-"
+            print(f"{preset:<11} {variant:<11} {setting:<22} {row['batch']:>5} "
+                  f"{row['ms_per_step']:>9.1f} {row['samples_per_s']:>10.1f} "
+                  f"{row['peak_memory_mb']:>9.0f} {speed:>9}")
     result = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                           "python": platform.python_version()}, "runs": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
