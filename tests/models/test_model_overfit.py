@@ -68,8 +68,8 @@ def test_diffusion_head_overfits_one_batch(tiny_cfg):
 
 def test_sample_predicting_diffusion_head_overfits_one_batch(tiny_cfg):
     # The loss is the chunk's own squared error: it starts near the actions' mean square.
-    model, batch, losses = _fit(tiny_cfg.replace(diffusion_prediction="sample", noise_draws=8),
-                                300, 3e-3)
+    model, batch, losses = _fit(tiny_cfg.replace(diffusion_prediction="sample", noise_draws=2),
+                                150, 3e-3)
     samples, _ = _predict(model, batch)
     assert sum(losses[-20:]) / 20 < 0.3 * losses[0], (losses[0], losses[-20:])
     _check_samples(samples, batch, max_mae=0.1)
