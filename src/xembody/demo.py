@@ -113,7 +113,11 @@ def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
                  "sampling": {"goal_min": 20, "goal_max": 40, "navigation_goal_range": [0, 20],
                               "goal_mask_prob": 0.25, "views": "wrist_only",
                               "short_episodes": "keep"}},
-        "preset": "cpu-small", "model": {"noise_draws": 4}, "steps": plan.train_steps,
+        # the denoiser predicts the clean chunk, with one noise draw: as much learnt per step
+        # as epsilon with 4 draws on reaching, more turning on navigation, at 1.6x the steps/s
+        # (docs/model.md, "Noise or sample prediction")
+        "preset": "cpu-small", "model": {"noise_draws": 1, "diffusion_prediction": "sample"},
+        "steps": plan.train_steps,
         "batch_size": plan.batch_size,
         "optim": {"lr": 3.0e-4, "warmup_steps": min(200, plan.train_steps // 5), "ema_decay": 0.999},
         "log_every": max(1, min(50, plan.train_steps // 10)), "val_every": plan.train_steps,
