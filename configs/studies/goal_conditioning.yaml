@@ -21,7 +21,7 @@ train:
   preset: cpu-small
   steps: 4000
   batch_size: 64
-  model: {noise_draws: 4}
+  model: {noise_draws: 1, diffusion_prediction: sample}
   optim: {lr: 3.0e-4, warmup_steps: 200, ema_decay: 0.999}
   data:
     sampling: {goal_min: 20, goal_max: 40, navigation_goal_range: [0, 20], goal_mask_prob: 0.25,

@@ -27,7 +27,7 @@ train:
   preset: cpu-small
   steps: 4000
   batch_size: 64
-  model: {noise_draws: 4, distance_bins: 21, distance_weight: 1.0}
+  model: {noise_draws: 1, diffusion_prediction: sample, distance_bins: 21, distance_weight: 1.0}
   optim: {lr: 3.0e-4, warmup_steps: 200, ema_decay: 0.999}
   data:
     sampling:

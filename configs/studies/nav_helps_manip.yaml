@@ -3,8 +3,8 @@
 # navigation (GNM), driving (BDD100K) or both, at the paper's 50/50 manipulation/navigation
 # rule. Here every dataset is a simulator recording (`xembody sim list`): the WidowX's training
 # tasks for manipulation, the GNM robots' training scenes for GNM, the car for driving.
-# Not run yet. At budget 1 each arm trains cpu-small for 4,000 steps (about 25 minutes at the
-# ~2.9 steps/s the demo measured on 2 CPU cores) and evaluates 5 tasks x 20 episodes;
+# Not run yet. At budget 1 each arm trains cpu-small for 4,000 steps (about 17 minutes at the
+# 4.0 steps/s the demo measured on 2 CPU cores) and evaluates 5 tasks x 20 episodes;
 # `xembody study nav_helps_manip --budget 0.01` checks it in minutes.
 title: "Does navigation help manipulation?"
 reproduces: "the paper's manipulation table (WidowX success on two-object reach, cluttered grasp, novel cluttered grasp, toy kitchen and shelf; rows Manip-only, GNM + Manip, Driving + Manip, GNM + Driving + Manip)"
@@ -29,7 +29,7 @@ train:                        # every arm's training config (docs/training.md)
   preset: cpu-small
   steps: 4000
   batch_size: 64
-  model: {noise_draws: 4}
+  model: {noise_draws: 1, diffusion_prediction: sample}
   optim: {lr: 3.0e-4, warmup_steps: 200, ema_decay: 0.999}
   data:
     sampling: {goal_min: 20, goal_max: 40, navigation_goal_range: [0, 20], goal_mask_prob: 0.25,
