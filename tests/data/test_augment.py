@@ -92,3 +92,30 @@ def test_only_training_samples_of_the_chosen_domains_are_augmented():
 def test_bad_augment_settings_name_the_field(field, value):
     with pytest.raises(ConfigError, match=field if field != "domains" else "augment"):
         from_dict(SamplingConfig, {"augment": {field: value}}, "sampling")
+
+
+def _reference_colour(frames, brightness, contrast, saturation):
+    """The colour change step by step, as torchvision's adjust_* order describes it."""
+    luma = np.array([0.299, 0.587, 0.114])
+    x = frames.astype(np.float64) * brightness
+    mean = (x @ luma).mean(axis=(1, 2), keepdims=True)[..., None]
+    x = (x - mean) * contrast + mean
+    grey = (x @ luma)[..., None]
+    x = (x - grey) * saturation + grey
+    return np.clip(np.rint(x), 0, 255)
+
+
+def test_fused_colour_and_gather_shift_match_the_step_by_step_reference():
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 256, (3, 16, 16, 3), dtype=np.uint8)
+    config = AugmentConfig(domains="all", brightness=0.4, contrast=0.4, saturation=0.4)
+    for factors in ([0.9, -0.8, 0.7], [-1.0, 1.0, -1.0], [0.3, 0.2, -0.5]):
+        out = augment_group(frames, config, FixedDraws([0, 0], factors))
+        expected = _reference_colour(frames, *(1 + 0.4 * np.array(factors)))
+        # one affine map in float32 against three steps in float64: at most one grey level
+        assert np.abs(out.astype(int) - expected).max() <= 1
+        assert np.mean(out != expected) < 0.01
+    for dy, dx in ([2, -3], [-4, 4], [0, 1]):
+        out = augment_group(frames, AugmentConfig(), FixedDraws([dy, dx], [0, 0, 0]), shift_px=4)
+        padded = np.pad(frames, ((0, 0), (4, 4), (4, 4), (0, 0)), mode="edge")
+        assert np.array_equal(out, padded[:, 4 - dy:4 - dy + 16, 4 - dx:4 - dx + 16])
