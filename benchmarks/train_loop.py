@@ -15,6 +15,14 @@ runs, each in a fresh process, one after another in this run:
   everything of a step except getting samples; ``model-only step``: forward, backward, clip,
   AdamW on that batch (``benchmarks/train_step.py``'s loop), without EMA, noise draws or logging.
 
+``--set KEY=VALUE`` changes every run's training config, e.g. the navigation recipe of
+docs/training.md (place goals need ``--runs-per-route 4``)::
+
+    python benchmarks/train_loop.py --runs-per-route 4 --workers 0 --old-src OLD/src \
+        --set data.sampling.navigation_place_goal_prob=0.5 \
+        --set data.sampling.augment.domains=navigation --set data.sampling.augment.goal_shift_px=4 \
+        --set data.sampling.augment.brightness=0.3 --out benchmarks/results/train_loop_nav.json
+
 Each loop runs ``--warmup`` steps, then ``--steps`` timed steps; the figures are the loop's own
 ``perf/samples_per_s`` and ``perf/data_wait_fraction`` over the timed window (the share of
 wall time spent in ``next(loader)``). ``--repeat`` runs the whole list again to show the noise.
@@ -39,14 +47,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record(data: Path, reach: int, nav: int, car: int) -> Path:
+def record(data: Path, reach: int, nav: int, car: int, runs_per_route: int = 1) -> Path:
     """Record the mixture (skipping datasets already there) and write the demo's configs;
-    returns the training config."""
+    returns the training config. ``runs_per_route`` > 1 records the LoCoBot runs as groups
+    driving one route each (with ``places.json``), which place goals need."""
     from xembody import demo
+    from xembody.sim.navigation.record import record_gnm_dataset
 
     plan = demo.DemoPlan(reach_episodes=reach, nav_trajectories=nav, car_clips=car,
                          train_steps=100, batch_size=64, eval_episodes=0, nav_eval_episodes=0,
                          workers=1)
+    if runs_per_route > 1 and not (data / "data" / "sim_locobot_indoor").exists():
+        size = (plan.image_size, plan.image_size)
+        record_gnm_dataset("locobot", "indoor", nav, data / "data", image_size=size,
+                           excursion_rate=plan.nav_excursion_rate,
+                           runs_per_route=runs_per_route, progress=False)
     datasets = demo._record(plan, data / "data")
     return demo._configs(plan, data, datasets)
 
@@ -62,7 +77,7 @@ def overrides(args, variant: dict) -> list[str]:
         out.append(f"data.frame_cache={'true' if variant['cache'] else 'false'}")
     if variant.get("compile"):
         out.append("compile=true")
-    return out
+    return out + list(args.set or [])
 
 
 def run_loop(args, variant: dict) -> dict:
@@ -210,6 +225,12 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true",
                         help="also run the cached loop and the model-only step with torch.compile")
     parser.add_argument("--only", nargs="+", help="run only the variants whose name has one of these")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="a training-config override for every run (repeatable), e.g. "
+                             "--set data.sampling.navigation_place_goal_prob=0.5")
+    parser.add_argument("--runs-per-route", type=int, default=1,
+                        help="record the LoCoBot trajectories in groups of this many runs "
+                             "of one route (for place goals; default 1, the demo's)")
     parser.add_argument("--timeout", type=float, default=1800,
                         help="seconds a variant may run before it counts as failed")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/train_loop.json")
@@ -225,7 +246,7 @@ def main() -> None:
     data = args.data or Path(tempfile.mkdtemp(prefix="xembody-train-loop-"))
     os.environ.setdefault("XEMBODY_CACHE_DIR", str(data / "cache"))
     t0 = time.perf_counter()
-    config = record(data, args.reach, args.nav, args.car)
+    config = record(data, args.reach, args.nav, args.car, args.runs_per_route)
     print(f"recording and configs in {data} ({time.perf_counter() - t0:.0f} s); cache "
           f"{os.environ['XEMBODY_CACHE_DIR']}", flush=True)
     rows = []
@@ -243,6 +264,8 @@ def main() -> None:
                    "--steps", str(args.steps), "--warmup", str(args.warmup)]
             if args.profile and variant["kind"] != "model":
                 cmd.append("--profile")
+            for override in args.set or []:
+                cmd += ["--set", override]
             try:
                 done = subprocess.run(cmd, capture_output=True, text=True, env=env,
                                       timeout=args.timeout)
@@ -267,7 +290,8 @@ def main() -> None:
                           "python": platform.python_version()},
               "setup": {"reach_episodes": args.reach, "nav_trajectories": args.nav,
                         "car_clips": args.car, "steps": args.steps, "warmup": args.warmup,
-                        "config": str(config), "old_src": str(args.old_src) if args.old_src else None},
+                        "config": str(config), "old_src": str(args.old_src) if args.old_src else None,
+                        "runs_per_route": args.runs_per_route, "set": args.set or []},
               "runs": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))
