@@ -65,3 +65,22 @@ def test_excursions_leave_the_path_and_steer_back():
     limit = get_robot("locobot").max_angular
     held = np.concatenate([np.abs(w) for _, w, _ in runs[0.5]]) / limit
     assert np.mean((held >= 0.3 - 1e-9) & (held <= 0.6 + 1e-9)) > 0.1
+
+
+def test_the_expert_flags_exactly_the_held_turns_of_its_excursions():
+    env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
+    try:
+        env.reset(seed=3)
+        expert = env.make_expert(excursion_rate=0.5)
+        flags, yaw_rates = [], []
+        while not expert.done and env.steps < env.max_steps:
+            forward, lateral, yaw_rate = expert.command()
+            flags.append(expert.drifting)
+            yaw_rates.append(yaw_rate)
+            env.step(expert.robot.raw_action(forward, yaw_rate, lateral))
+    finally:
+        env.close()
+    flags, yaw_rates = np.array(flags), np.abs(yaw_rates) / get_robot("locobot").max_angular
+    assert 0 < flags.sum() < len(flags)
+    # a held turn is 30-60% of the yaw-rate limit; the expert's own steering is what is left
+    assert np.all((yaw_rates[flags] >= 0.3 - 1e-9) & (yaw_rates[flags] <= 0.6 + 1e-9))

@@ -72,6 +72,7 @@ class PathFollower:
         self._ou = np.zeros(3)
         self.excursion_rate = excursion_rate
         self._excursion = (0, 0.0)  # (control steps left, yaw rate rad/s)
+        self.drifting = False  # the last command was an excursion's held turn
 
     def _speed_profile(self) -> np.ndarray:
         """Speed limit (m/s) at each path point: curvature, braking for bends and the goal."""
@@ -109,6 +110,7 @@ class PathFollower:
     def command(self) -> tuple[float, float, float]:
         """Body velocity ``(forward m/s, left m/s, yaw rate rad/s)`` for this step."""
         robot = self.robot
+        self.drifting = False
         x, y, yaw = self.env.pose()
         xy = np.array([x, y])
         self.index = self._closest(xy)
@@ -130,6 +132,7 @@ class PathFollower:
         self._ou += -0.3 * self._ou + self.rng.normal(0.0, 0.35, 3)
         noise = self.noise * self._ou
         excursion = self._excursion_yaw_rate(self.s[-1] - self.s[self.index])
+        self.drifting = excursion is not None
         if excursion is not None:
             return speed * max(0.3, math.cos(alpha)), 0.0, excursion
         if robot.kind != "ackermann" and abs(alpha) > 0.9:

@@ -84,6 +84,34 @@ def check_pair(embodiment: str, scene: str) -> None:
                          f"'{scene}'")
 
 
+EXCURSION_LABELS = ("driven", "expert")
+MIN_SEGMENT_FRAMES = 4  # 1 s at 4 Hz: a shorter piece between two drifts is dropped
+
+
+def drift_free_segments(drift: np.ndarray, min_frames: int = MIN_SEGMENT_FRAMES
+                        ) -> list[tuple[int, int]]:
+    """The pieces of a run whose steps are all the expert's own: ``[(start, stop), ...]``
+    frame ranges (``stop`` exclusive) of at least ``min_frames`` frames.
+
+    ``drift`` bool [T - 1]: step t (frame t -> t + 1) was an excursion's held turn. A GNM
+    label is the poses that followed, so in the run as driven the frames before and during a
+    drift are labelled with it: a turn off the path that nothing in the view explains. Cut at
+    every drift step, each piece's labels are the expert's (pure pursuit back to the path and
+    along it) while its first frames are the perturbed states the drift left: DART's rule
+    (Laskey et al., 2017), states from the perturbed run and labels from the expert.
+    """
+    drift = np.asarray(drift, dtype=bool)
+    segments, start = [], 0
+    for t in np.flatnonzero(drift):
+        if t + 1 - start >= min_frames:
+            segments.append((start, int(t) + 1))  # frame t is reached by the expert's steps
+        start = int(t) + 1
+    stop = len(drift) + 1
+    if stop - start >= min_frames:
+        segments.append((start, stop))
+    return segments
+
+
 @dataclass(frozen=True)
 class NavRecordConfig:
     """What to record (everything that changes the trajectories' content)."""
@@ -96,6 +124,7 @@ class NavRecordConfig:
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
+    excursion_labels: str = "driven"  # or "expert": see drift_free_segments
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -110,6 +139,12 @@ class NavRecordConfig:
                              f"{self.runs_per_route!r}")
         if not self.route_spread >= 0:
             raise ValueError(f"route_spread: must be >= 0 m, got {self.route_spread}")
+        if self.excursion_labels not in EXCURSION_LABELS:
+            raise ValueError(f"excursion_labels: expected one of {list(EXCURSION_LABELS)}, "
+                             f"got {self.excursion_labels!r}")
+        if self.excursion_labels == "expert" and not self.excursion_rate:
+            raise ValueError("excursion_labels: 'expert' cuts the excursions' drift out of the "
+                             "labels; needs excursion_rate > 0")
         if self.route_spread and self.runs_per_route < 2:
             raise ValueError("route_spread: spreads the later runs of a route; needs "
                              "runs_per_route >= 2")
@@ -178,14 +213,16 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
     and true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
-    "images": uint8 [T, H, W, 3], "episode_metadata": {seed, success, collisions,
-    length_m, layout_seed}}``; ``success`` = the goal was reached without a collision.
+    "images": uint8 [T, H, W, 3], "drift": bool [T - 1], "episode_metadata": {seed, success,
+    collisions, length_m, layout_seed}}``; ``drift[t]``: the step from frame t to t + 1 was
+    an excursion's held turn; ``success`` = the goal was reached without a collision.
     """
     obs, info = env.reset(seed=seed, options=options)
     expert = env.make_expert(excursion_rate=excursion_rate, path_offset=path_offset)
-    images, poses, speeds = [obs["image"]], [info["pose"]], [0.0]
+    images, poses, speeds, drift = [obs["image"]], [info["pose"]], [0.0], []
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
+        drift.append(expert.drifting)
         images.append(obs["image"])
         poses.append(info["pose"])
         speeds.append(float(np.hypot(*env.velocity()[:2])))
@@ -193,6 +230,7 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
     success = bool(info["is_success"] and info["collisions"] == 0)
     return {"position": poses[:, :2].copy(), "yaw": np.unwrap(poses[:, 2]),
             "speed": np.asarray(speeds), "images": np.stack(images),
+            "drift": np.asarray(drift, dtype=bool),
             "episode_metadata": {"seed": int(seed), "success": success,
                                  "collisions": int(info["collisions"]),
                                  "length_m": path_length(poses[:, :2]),
@@ -212,6 +250,7 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
+            "excursion_labels": config.excursion_labels,
             "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
@@ -251,6 +290,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
+                       excursion_labels: str = "driven",
                        keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
@@ -258,7 +298,9 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     data, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
     layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
-    later run of it drives at most, see :func:`route_offset`); returns the dataset folder.
+    later run of it drives at most, see :func:`route_offset`; ``excursion_labels``:
+    ``"expert"`` writes each run as the pieces :func:`drift_free_segments` cuts it into,
+    trajectories ``seed_<seed>_<k>``); returns the dataset folder.
 
     ``places.json`` (:mod:`xembody.data.places`) groups the trajectories by layout: the poses
     of one layout's runs share its frame."""
@@ -266,7 +308,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate, runs_per_route, route_spread)
+                             redraw_rate, runs_per_route, route_spread, excursion_labels)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
@@ -277,17 +319,25 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
 
         def write(i: int, episode: dict) -> tuple[dict, np.ndarray]:
             meta = episode["episode_metadata"]
-            traj = f"seed_{meta['seed']:07d}"
-            write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
-                                 episode["images"])
+            run = f"seed_{meta['seed']:07d}"
+            pieces = {run: (0, len(episode["images"]))}
+            if config.excursion_labels == "expert":
+                pieces = {f"{run}_{k:02d}": segment for k, segment
+                          in enumerate(drift_free_segments(episode["drift"]))}
             # a layout's runs go to one split: a held-out run must not share its places with
             # training runs (with runs_per_route 1, trajectory i's layout is the i-th)
             layout = meta["layout_seed"]
             if layout not in held_out:
                 held_out[layout] = _split_of(len(held_out))
-            splits["test" if held_out[layout] else "train"].append(traj)
-            layouts[traj] = layout
-            return {"trajectory": traj, **meta}, episode["position"]
+            for traj, (a, b) in pieces.items():
+                write_gnm_trajectory(stage / name / traj, episode["position"][a:b],
+                                     episode["yaw"][a:b], episode["images"][a:b])
+                splits["test" if held_out[layout] else "train"].append(traj)
+                layouts[traj] = layout
+            row = {"trajectory": run, **meta}
+            if config.excursion_labels == "expert":
+                row["pieces"] = [[traj, a, b] for traj, (a, b) in pieces.items()]
+            return row, episode["position"]
 
         _record_into(stage, name, config, episodes, write, seed_start=seed_start,
                      workers=workers, keep_failures=keep_failures, progress=progress)
