@@ -192,13 +192,11 @@ class PointwiseConv2d(nn.Module):
     batch as the tall operand ([N*H*W, C] @ [C, O] on the channels-last activations, views
     both ways) where that pays, and as the conv elsewhere.
 
-    At one intra-op thread PyTorch sends 1x1 convs to its native ``slow_conv2d``, which runs
-    one GEMM per image: the observation trunk's batch of C+1 frames reads every weight C+1
-    times, and at the late stages (3x3 px, 1392-2304 channels) that took 2-3x the one GEMM
-    over all pixels. Measured per conv at paper-27m's shapes, the GEMM wins from 2 images up
-    when the weight has at least ``MIN_WEIGHT`` entries, and the conv wins for a single image
-    and for the small early-stage weights (fewer Python calls). Holds the conv's own weight
-    and bias parameters, so the state dict is unchanged.
+    Why: at one intra-op thread PyTorch runs a 1x1 conv as one GEMM per image, reading every
+    weight once per frame of the history (docs/deploy.md, "What predict costs", has the
+    measurements). The GEMM route is taken from 2 images up for weights of at least
+    ``MIN_WEIGHT`` entries; below that the conv is faster. Holds the conv's own weight and
+    bias parameters, so the state dict is unchanged.
     """
 
     MIN_WEIGHT = 16384
