@@ -17,6 +17,11 @@ from xembody.models.config import get_preset
 from xembody.models.policy_model import PolicyModel
 
 ATOL = 1e-5  # measured ~1e-6 on actions; embedding and distance are bit-identical here
+# Encoding only the new frames runs the encoder's GEMMs at other batch sizes, so the embedding
+# differs in its last bits (within ATOL) and the 10 denoising steps carry that into the
+# actions: 1.7e-5 (cpu-tiny) and 2.1e-5 (paper-27m) measured on one 2-core VM, ~1e-6 on
+# another. Another frame in the history moves cpu-tiny's actions by 0.74.
+ACTION_ATOL_FRAME_TOKENS = 1e-4
 
 
 def reference_predict(policy: Policy, obs: np.ndarray, goal: np.ndarray, samples: int, seed: int,
@@ -98,7 +103,7 @@ def test_kept_frame_tokens_give_the_outputs_of_encoding_every_frame(preset):
         want = plain.predict(obs, goal, dataset="bridge", num_samples=2, seed=t)
         assert np.abs(got.embedding - want.embedding).max() < ATOL * max(1.0, np.abs(want.embedding).max())
         assert np.abs(got.distance - want.distance).max() < ATOL * max(1.0, np.abs(want.distance).max())
-        assert np.abs(got.actions - want.actions).max() < ATOL
+        assert np.abs(got.actions - want.actions).max() < ACTION_ATOL_FRAME_TOKENS
     # Frames 0..4 are distinct; each was encoded once.
     assert cached.frame_tokens.misses == 5
     assert cached.frame_tokens.hits == 4 * 2 * c.num_frames - 5
