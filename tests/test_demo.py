@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from xembody.demo import QUICK, _check_excursions, run_demo
+from xembody.demo import QUICK, _check_recording, run_demo
+from xembody.sim.navigation.record import RECORDING_FORMAT
 
 
 @pytest.mark.slow
@@ -31,11 +32,17 @@ def test_quick_demo_runs_every_stage(tmp_path):
 
 
 def test_a_navigation_dataset_recorded_another_way_is_refused(tmp_path):
-    (tmp_path / "sim_info.json").write_text(json.dumps({"excursion_rate": 0.0}))
-    _check_excursions(tmp_path, 0.0)
+    info = {"excursion_rate": 0.0, "recording_format": RECORDING_FORMAT}
+    (tmp_path / "sim_info.json").write_text(json.dumps(info))
+    _check_recording(tmp_path, 0.0)
     with pytest.raises(ValueError, match=r"sim_info.json: 'excursion_rate' is 0.0, this demo "
                                          r"records 0.2; delete"):
-        _check_excursions(tmp_path, 0.2)
+        _check_recording(tmp_path, 0.2)
     (tmp_path / "sim_info.json").write_text(json.dumps({}))  # recorded before excursions
     with pytest.raises(ValueError, match="'excursion_rate' is 0.0"):
-        _check_excursions(tmp_path, 0.2)
+        _check_recording(tmp_path, 0.2)
+    # recorded before the drift flags: the same rate, an older format
+    (tmp_path / "sim_info.json").write_text(json.dumps({"excursion_rate": 0.2}))
+    with pytest.raises(ValueError, match=f"'recording_format' is 1, this demo records "
+                                         f"{RECORDING_FORMAT}; delete"):
+        _check_recording(tmp_path, 0.2)

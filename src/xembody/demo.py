@@ -29,7 +29,12 @@ from xembody.eval.agents import AgentSpec
 from xembody.eval.report import markdown_table, write_report
 from xembody.eval.run import evaluate
 from xembody.eval.suites import EvalTask
-from xembody.sim.navigation.record import SIM_INFO, record_bdd100k_dataset, record_gnm_dataset
+from xembody.sim.navigation.record import (
+    RECORDING_FORMAT,
+    SIM_INFO,
+    record_bdd100k_dataset,
+    record_gnm_dataset,
+)
 from xembody.sim.record import record_dataset
 from xembody.train.config import TrainConfig
 from xembody.train.loop import train
@@ -75,7 +80,7 @@ def _record(plan: DemoPlan, data: Path) -> list[dict]:
         record_gnm_dataset("locobot", "indoor", plan.nav_trajectories, data,
                            workers=plan.workers, image_size=size,
                            excursion_rate=plan.nav_excursion_rate)
-    _check_excursions(nav, plan.nav_excursion_rate)
+    _check_recording(nav, plan.nav_excursion_rate)
     datasets.append({"spec": "sim_locobot", "name": "sim_locobot_indoor",
                      "path": str(nav.relative_to(data))})
     if plan.car_clips:
@@ -87,13 +92,16 @@ def _record(plan: DemoPlan, data: Path) -> list[dict]:
     return datasets
 
 
-def _check_excursions(dataset: Path, rate: float) -> None:
+def _check_recording(dataset: Path, rate: float) -> None:
     """Refuse a navigation dataset left by an earlier demo that recorded another way."""
-    recorded = json.loads((dataset / SIM_INFO).read_text()).get("excursion_rate", 0.0)
-    if recorded != rate:
-        raise ValueError(f"{dataset / SIM_INFO}: 'excursion_rate' is {recorded}, this demo "
-                         f"records {rate}; delete {dataset} (or use another --out) to record "
-                         "it again")
+    info = json.loads((dataset / SIM_INFO).read_text())
+    found = {"excursion_rate": (info.get("excursion_rate", 0.0), rate),
+             "recording_format": (info.get("recording_format", 1), RECORDING_FORMAT)}
+    for key, (recorded, wanted) in found.items():
+        if recorded != wanted:
+            raise ValueError(f"{dataset / SIM_INFO}: '{key}' is {recorded}, this demo "
+                             f"records {wanted}; delete {dataset} (or use another --out) to "
+                             "record it again")
 
 
 def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:

@@ -244,3 +244,29 @@ def test_writer_rejects_bad_input(tmp_path):
     assert list(tmp_path.iterdir()) == []  # nothing half written
     with pytest.raises(DataError, match="without trajectory"):
         write_gnm_dataset(tmp_path, "ds", {}, {"train": ["ghost"]})
+
+
+def test_more_per_step_fields_travel_through_the_pickle(tmp_path):
+    frames = _smooth_frames(4)
+    drift = np.array([False, True, True, False])
+    write_gnm_trajectory(tmp_path / "ds" / "t0", np.zeros((4, 2)), np.zeros(4), frames,
+                         {"drift": drift})
+    with open(tmp_path / "ds" / "t0" / "traj_data.pkl", "rb") as handle:
+        stored = pickle.load(handle)
+    assert sorted(stored) == ["drift", "position", "yaw"]
+    # a value that is not one entry per step is the episode's metadata, not dropped
+    stored["operator"] = "sim"
+    with open(tmp_path / "ds" / "t0" / "traj_data.pkl", "wb") as handle:
+        pickle.dump(stored, handle)
+    reader = GnmReader(tmp_path / "ds")
+    episode = reader.read(reader.splits()["train"][0])
+    assert episode.steps["drift"].dtype == bool
+    np.testing.assert_array_equal(episode.steps["drift"], drift)
+    assert episode.metadata == {"operator": "sim"}
+    with pytest.raises(DataError, match="extra step field 'drift': expected an array of T = 4"):
+        write_gnm_trajectory(tmp_path / "t1", np.zeros((4, 2)), np.zeros(4), frames,
+                             {"drift": drift[:3]})
+    with pytest.raises(DataError, match="extra step field 'yaw'"):
+        write_gnm_trajectory(tmp_path / "t1", np.zeros((4, 2)), np.zeros(4), frames,
+                             {"yaw": np.zeros(4)})
+    assert not (tmp_path / "t1").exists()

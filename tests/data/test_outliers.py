@@ -61,7 +61,7 @@ def test_a_position_jump_no_robot_makes_is_refused(tmp_path):
     root = tmp_path / "gnm"
     shutil.copytree(FIXTURES / "gnm", root)
     traj = sorted(p for p in (root / "go_stanford").iterdir() if p.is_dir())[0]
-    position, yaw = load_traj_data(traj)
+    position, yaw, _, _ = load_traj_data(traj)
     moved = position.copy()
     moved[4:, 0] += 1.0e6  # 9 degrees of latitude, as one bad GPS fix would put it
     with open(traj / "traj_data.pkl", "wb") as handle:

@@ -23,7 +23,8 @@ def _run(dataset, name, *, y, yaw=0.0, shade):
     flat grey of its own (run ``shade`` + step), so a goal image names its run and step."""
     x = np.arange(T) * STEP_M * (1 if yaw == 0.0 else -1) + (0 if yaw == 0.0 else (T - 1) * STEP_M)
     images = np.stack([np.full((16, 16, 3), shade + t, np.uint8) for t in range(T)])
-    write_gnm_trajectory(dataset / name, np.column_stack([x, np.full(T, y)]), np.full(T, yaw), images)
+    write_gnm_trajectory(dataset / name, np.column_stack([x, np.full(T, y)]), np.full(T, yaw), images,
+                         {"drift": np.zeros(T, dtype=bool)})  # as the simulator writes it
 
 
 def write_place_runs(dataset):

@@ -91,7 +91,9 @@ def register(subparsers) -> None:
     p.add_argument("--excursions", type=_non_negative, default=0.0, metavar="PER_SECOND",
                    help="GNM robots only: the expert drifts off its path this often (per second "
                         "of driving, e.g. 0.2) and steers back, so the data shows recoveries "
-                        "(DART-style; default 0)")
+                        "(DART-style; default 0); each step of a drift is flagged in "
+                        "traj_data.pkl's 'drift', and training learns the steering back, not "
+                        "the drift (sampling.imitate_drift)")
     p.add_argument("--redraws", type=_non_negative, default=0.0, metavar="PER_SECOND",
                    help="GNM robots only: the lights and the camera jitter are drawn anew this "
                         "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
@@ -103,12 +105,6 @@ def register(subparsers) -> None:
                         "different runs show the same places, as a map and a later run do "
                         "(for sampling.navigation_place_goal_prob; default 1: a layout per "
                         "trajectory)")
-    p.add_argument("--excursion-labels", choices=("driven", "expert"), default="driven",
-                   help="GNM robots, with --excursions: 'driven' (default) keeps each run "
-                        "whole, the drift off the path in its labels (GNM labels are the poses "
-                        "that followed); 'expert' cuts every run at its drifts into pieces "
-                        "whose labels are all the expert's own steering (DART's rule: the "
-                        "perturbed states, the expert's labels); docs/sim.md")
     p.add_argument("--route-spread", type=_non_negative, default=0.0, metavar="METRES",
                    help="GNM robots, with --runs-per-route: each later run of a route drives "
                         "up to this far beside it (drawn per run, narrowed where the free "
@@ -215,8 +211,7 @@ def cmd_record(args) -> int:
 def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
-                        ("--route-spread", args.route_spread),
-                        ("--excursion-labels", args.excursion_labels != "driven")):
+                        ("--route-spread", args.route_spread)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
 
@@ -254,8 +249,7 @@ def _record_mobile(args):
             raise ValueError("--route-spread: spreads the later runs of a route; needs "
                              "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
-                 "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
-                 "excursion_labels": args.excursion_labels}
+                 "runs_per_route": args.runs_per_route, "route_spread": args.route_spread}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

@@ -9,7 +9,9 @@ frame AT TIME t, divided by the metric waypoint spacing and placed as ``(0, y, -
 
 Everything here is in raw units (before per-dataset scaling, see ``normalization``); chunks
 that run past the episode end are padded here, in raw space, with zero motion and the last
-gripper value, and carry a pad mask.
+gripper value, and carry a pad mask. A navigation chunk is padded likewise from the first step
+the data marks as drift (the spec's ``drift_key``): from there on the poses that follow are a
+perturbation's, not the driver's answer to the view and the goal.
 """
 
 from __future__ import annotations
@@ -159,6 +161,23 @@ def navigation_poses(episode: Episode, nav: NavigationActionSpec) -> tuple[np.nd
     return pos, _finite(yaw, episode, nav.yaw_key)
 
 
+def navigation_drift(episode: Episode, nav: NavigationActionSpec) -> np.ndarray | None:
+    """The spec's drift flags of a navigation episode, bool ``[T]`` (None without a
+    ``drift_key``); DataError naming the key for a missing or non-boolean field."""
+    if nav.drift_key is None:
+        return None
+    if nav.drift_key not in episode.steps:
+        raise DataError(f"{episode.where(nav.drift_key)}: missing step field, which the spec "
+                        "names as navigation.drift_key; found "
+                        f"{sorted(episode.steps)} (a recording older than its drift flags: "
+                        "record it again)")
+    drift = episode.steps[nav.drift_key]
+    if drift.ndim != 1 or not (drift.dtype == bool or np.isin(drift, (0, 1)).all()):
+        raise DataError(f"{episode.where(nav.drift_key)}: expected drift flags bool [T], got "
+                        f"{drift.dtype} {list(drift.shape)}")
+    return drift.astype(bool)
+
+
 def waypoint_deltas(positions: np.ndarray, yaw: np.ndarray, t: int, count: int) -> np.ndarray:
     """Robot-frame deltas ``R(yaw_t)^T (p[t+i+1] - p[t+i])`` for ``i < count`` that exist: [n, 2] m.
 
@@ -190,8 +209,9 @@ class AlignedActions:
     """The part of an episode the sampler needs for actions, already aligned and validated.
 
     Exactly one of ``per_step`` (manipulation: unified actions [T, 7]) or ``positions``/``yaw``
-    (navigation: poses) is set. Kept in memory for every episode of a dataset, so it holds no
-    images.
+    (navigation: poses) is set; ``drift`` (navigation, optional) bool [T] marks the steps whose
+    motion is a perturbation (:func:`navigation_drift`). Kept in memory for every episode of a
+    dataset, so it holds no images.
     """
 
     length: int
@@ -199,6 +219,7 @@ class AlignedActions:
     positions: np.ndarray | None = None
     yaw: np.ndarray | None = None
     spacing: float = 1.0
+    drift: np.ndarray | None = None
 
     @classmethod
     def from_episode(cls, episode: Episode, spec: DatasetSpec) -> AlignedActions:
@@ -206,13 +227,18 @@ class AlignedActions:
             assert spec.navigation is not None
             pos, yaw = navigation_poses(episode, spec.navigation)
             return cls(episode.length, positions=pos, yaw=yaw,
-                       spacing=spec.navigation.metric_waypoint_spacing)
+                       spacing=spec.navigation.metric_waypoint_spacing,
+                       drift=navigation_drift(episode, spec.navigation))
         return cls(episode.length, per_step=manipulation_actions(episode, spec))
 
-    def chunk(self, t: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    def chunk(self, t: int, size: int, imitate_drift: bool = False
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Unified raw actions ``t .. t+size-1`` [size, 7] float32 and the pad mask [size] bool.
 
-        Steps past the episode's end are zero motion with the last gripper value (raw space).
+        Steps past the episode's end are zero motion with the last gripper value (raw space);
+        so are a navigation chunk's steps from its first drift step on, unless
+        ``imitate_drift``: a drift turns the robot, so every later delta of the chunk is seen
+        from a heading the driver did not choose.
         """
         out = np.zeros((size, ACTION_DIM), dtype=np.float32)
         pad = np.ones(size, dtype=bool)
@@ -224,15 +250,20 @@ class AlignedActions:
         else:
             assert self.positions is not None and self.yaw is not None
             deltas = waypoint_deltas(self.positions, self.yaw, t, size)
-            out[: len(deltas)] = navigation_to_unified(deltas, self.spacing)
-            pad[: len(deltas)] = False
+            labelled = len(deltas)
+            if self.drift is not None and not imitate_drift:
+                drifting = np.flatnonzero(self.drift[t : t + labelled])
+                labelled = int(drifting[0]) if drifting.size else labelled
+            out[:labelled] = navigation_to_unified(deltas[:labelled], self.spacing)
+            pad[:labelled] = False
         return out, pad
 
     def all_chunk_actions(self, size: int) -> np.ndarray:
         """Every non-padded action of every chunk the sampler can draw, [N, 7] (for statistics).
 
         For manipulation that is each step once; for navigation each delta as seen from every
-        chunk start t, since the same step looks different from different robot frames.
+        chunk start t, since the same step looks different from different robot frames (drift
+        steps left out, as the sampler leaves them out by default).
         """
         if self.per_step is not None:
             return self.per_step

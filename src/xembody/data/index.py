@@ -36,7 +36,7 @@ from xembody.data.transforms import preprocess_image
 log = logging.getLogger(__name__)
 
 HELD_OUT_SPLITS = ("val", "validation", "test")
-INDEX_VERSION = 2
+INDEX_VERSION = 3
 OUTLIER_FACTOR = 1e4  # x a dimension's typical |a| (90th percentile): no robot moves like that
 
 
@@ -246,6 +246,8 @@ class DatasetIndex:
                 else:
                     arrays[f"{name}_positions"] = a.positions
                     arrays[f"{name}_yaw"] = a.yaw
+                    if a.drift is not None:
+                        arrays[f"{name}_drift"] = a.drift
                 records[split].append({
                     "split": e.ref.split, "index": e.ref.index, "episode_id": e.ref.episode_id,
                     "length": e.ref.length, "locator": list(e.ref.locator), "cameras": list(e.cameras),
@@ -273,8 +275,10 @@ class DatasetIndex:
                         if f"{name}_per_step" in data:
                             actions = AlignedActions(r["length"], per_step=data[f"{name}_per_step"])
                         else:
+                            drift = data.get(f"{name}_drift")
                             actions = AlignedActions(r["length"], positions=data[f"{name}_positions"],
-                                                     yaw=data[f"{name}_yaw"], spacing=r["spacing"])
+                                                     yaw=data[f"{name}_yaw"], spacing=r["spacing"],
+                                                     drift=drift)
                         ref = EpisodeRef(r["split"], r["index"], r["episode_id"], r["length"],
                                          tuple(r["locator"]))
                         self.entries[split].append(EpisodeEntry(ref, actions, tuple(r["cameras"])))

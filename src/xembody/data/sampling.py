@@ -45,6 +45,11 @@ class SamplingConfig:
             goals, the goal stays. 0 (the default) draws nothing extra.
         navigation_place_radius: (metres, radians): another run's frame is at the place when
             its pose is within this distance and heading.
+        imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
+            ``navigation.drift_key``: the simulated expert's excursions) like any other; False
+            (the default) pads a chunk from its first drift step on, so that the frames a drift
+            leaves are labelled with the driver's steering back (DART's rule: perturbed states,
+            the expert's labels; docs/data.md, "Sampling").
         goal_mask_prob: probability that the goal is hidden from the model (goal_mask True).
         image_size: (height, width) of every image after the aspect-preserving resize.
         views: ``all`` (a camera drawn uniformly per sample among the spec's usable views) or
@@ -66,6 +71,7 @@ class SamplingConfig:
     navigation_far_goal_prob: float = 0.0
     navigation_place_goal_prob: float = 0.0
     navigation_place_radius: tuple[float, float] = (0.2, 0.3)
+    imitate_drift: bool = False
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
     views: Literal["all", "wrist_only"] = "all"
@@ -153,7 +159,7 @@ def draw_sample(
     goal_index = min(t + offset, entry.length - 1)
     goal_mask = bool(rng.random() < config.goal_mask_prob)
     distance = goal_index - t
-    raw, pad = entry.actions.chunk(t, config.chunk_size)
+    raw, pad = entry.actions.chunk(t, config.chunk_size, config.imitate_drift)
     far = None
     if (index.spec.is_navigation and config.navigation_far_goal_prob > 0
             and rng.random() < config.navigation_far_goal_prob):

@@ -28,8 +28,9 @@ DIM_NAMES = ["x", "y", "z", "roll", "pitch", "yaw", "grip"]
 
 
 def aligned_steps(entry: EpisodeEntry, steps: list[int]) -> np.ndarray:
-    """The unified raw action of each step (the first row of the chunk at that step), [N, 7]."""
-    return np.stack([entry.actions.chunk(t, 1)[0][0] for t in steps])
+    """The unified raw action of each step (the first row of the chunk at that step), [N, 7];
+    drift steps show the motion recorded, as every other step does."""
+    return np.stack([entry.actions.chunk(t, 1, imitate_drift=True)[0][0] for t in steps])
 
 
 def render_action_strip(

@@ -9,7 +9,7 @@ obs            uint8 [B, C+1, H, W, 3]     frames t-C..t, oldest first, channels
 goal           uint8 [B, H, W, 3]          goal frame
 goal_mask      bool [B]                    True = goal hidden from the model
 actions        float32 [B, K, 7]           normalized unified actions in [-1, 1]
-action_pad     bool [B, K]                 True where the chunk ran past the episode
+action_pad     bool [B, K]                 True where a step is no label (past the episode, drift)
 distance       float32 [B]                 steps from t to the goal frame
 =============  ==========================  ==================================================
 

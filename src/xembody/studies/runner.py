@@ -187,10 +187,11 @@ def _terminate_as_interrupt():
 def recording_folder(data_dir: Path, r: Recording) -> Path:
     """The cache folder of one recording spec (its name aside: two studies calling the same
     recording differently share it)."""
+    from xembody.sim.navigation.record import RECORDING_FORMAT
     from xembody.sim.navigation.scenes import WORLD_VERSION
 
     spec = {k: v for k, v in to_dict(r).items() if k != "name"}
-    key = fingerprint({"recording": spec, "world": WORLD_VERSION})
+    key = fingerprint({"recording": spec, "world": WORLD_VERSION, "format": RECORDING_FORMAT})
     return data_dir / f"sim_{r.embodiment}_{r.task}-{key}"
 
 

@@ -90,7 +90,10 @@ def test_gnm_dataset_is_refused_twice_and_leaves_no_temporaries(gnm):
     assert not [p for p in root.iterdir() if p.name.startswith(".")]
     with open(path / "seed_0000000" / "traj_data.pkl", "rb") as handle:
         data = pickle.load(handle)
-    assert set(data) == {"position", "yaw"} and data["position"].dtype == np.float64
+    assert set(data) == {"position", "yaw", "drift"} and data["position"].dtype == np.float64
+    # no excursions, no drift; the last frame has no step after it
+    assert data["drift"].dtype == bool and data["drift"].shape == data["yaw"].shape
+    assert not data["drift"].any()
 
 
 def test_recording_refuses_evaluation_scenes_and_zero_shot_robots():

@@ -2,11 +2,14 @@
 
 Layout (as the ``visualnav-transformer`` training code reads it)::
 
-    <root>/<dataset>/<traj_name>/traj_data.pkl     {"position": float [T, 2], "yaw": float [T]}
+    <root>/<dataset>/<traj_name>/traj_data.pkl     {"position": float [T, 2], "yaw": float [T], ...}
     <root>/<dataset>/<traj_name>/0.jpg .. T-1.jpg  forward camera, one frame per pose
     <root>/data_splits/<dataset>/<split>/traj_names.txt   one trajectory name per line
 
 ``position`` is in metres in the odometry frame, ``yaw`` in radians counter-clockwise from +x.
+GNM's own pickles hold those two keys; any other key whose value is an array of T entries is
+read as one more per-step field (the simulator's ``drift`` flags, ``xembody.sim``), and any
+other value as episode metadata, so nothing in the file is dropped.
 Frame files are not zero padded, so they are ordered numerically. The pickles are loaded with
 :func:`~xembody.data.formats.safe_pickle.safe_load`, never with the full unpickler.
 """
@@ -52,13 +55,15 @@ def jpeg_size(path: Path) -> tuple[int, int]:
     return height, width
 
 
-def load_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+def load_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray],
+                                            dict[str, object]]:
     """Load and check ``traj_dir/traj_data.pkl``.
 
-    Returns ``position`` float64 ``[T, 2]`` (metres) and ``yaw`` float64 ``[T]`` (radians).
-    ``yaw`` stored as ``[T, 1]`` (as some GNM datasets do) is squeezed, as GNM's loader does.
-    Raises DataError naming the file and key for a missing key, a wrong shape or a non-finite
-    value.
+    Returns ``position`` float64 ``[T, 2]`` (metres), ``yaw`` float64 ``[T]`` (radians), the
+    other per-step fields (key -> array ``[T, ...]``, the stored dtype) and the other keys'
+    values (episode metadata). ``yaw`` stored as ``[T, 1]`` (as some GNM datasets do) is
+    squeezed, as GNM's loader does. Raises DataError naming the file and key for a missing key,
+    a wrong shape or a non-finite value.
     """
     path = traj_dir / PICKLE_NAME
     if not path.is_file():
@@ -91,7 +96,15 @@ def load_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
             raise DataError(
                 f"{path}: key '{key}': non-finite values at steps {bad[:10].tolist()}"
             )
-    return position, yaw
+    steps, metadata = {}, {}
+    for key, value in data.items():
+        if key in ("position", "yaw"):
+            continue
+        if isinstance(value, np.ndarray) and value.ndim >= 1 and len(value) == len(position):
+            steps[str(key)] = value
+        else:
+            metadata[str(key)] = value
+    return position, yaw, steps, metadata
 
 
 def check_frames(traj_dir: Path, length: int) -> None:
@@ -125,8 +138,9 @@ class GnmReader(DatasetReader):
             files every trajectory folder forms the split ``"train"``, sorted by name.
         skip_bad: skip (and count in ``self.skips``) bad trajectories instead of raising.
 
-    Episodes: ``steps = {"position": float64 [T, 2] m, "yaw": float64 [T] rad}``,
-    ``images = {"image": FileFrames}`` (uint8 ``[H, W, 3]`` per step).
+    Episodes: ``steps = {"position": float64 [T, 2] m, "yaw": float64 [T] rad}`` plus the
+    pickle's other per-step arrays, ``metadata`` its other keys, ``images = {"image":
+    FileFrames}`` (uint8 ``[H, W, 3]`` per step).
     """
 
     format = "gnm"
@@ -193,7 +207,7 @@ class GnmReader(DatasetReader):
             raise DataError(
                 f"{listed_at}: trajectory '{name}' is listed but {traj_dir} does not exist"
             )
-        position, _ = load_traj_data(traj_dir)
+        position, *_ = load_traj_data(traj_dir)
         check_frames(traj_dir, len(position))
         return len(position)
 
@@ -220,13 +234,14 @@ class GnmReader(DatasetReader):
         (name,) = ref.locator
         traj_dir = self.path / name
         # splits() checked the frame files once; a file gone since then fails on decode, by name
-        position, yaw = load_traj_data(traj_dir)
+        position, yaw, steps, metadata = load_traj_data(traj_dir)
         return Episode(
             episode_id=name,
             split=ref.split,
             length=len(position),
-            steps={"position": position, "yaw": yaw},
+            steps={"position": position, "yaw": yaw, **steps},
             images={"image": FileFrames(traj_dir, len(position), f"{traj_dir} key 'image'")},
+            metadata=metadata,
             source=str(traj_dir),
         )
 
@@ -276,7 +291,8 @@ def _encode_jpeg(frame: np.ndarray, where: str) -> bytes:
 
 
 def write_gnm_trajectory(
-    folder: str | Path, position: np.ndarray, yaw: np.ndarray, images: Sequence[np.ndarray]
+    folder: str | Path, position: np.ndarray, yaw: np.ndarray, images: Sequence[np.ndarray],
+    extra_steps: Mapping[str, np.ndarray] | None = None,
 ) -> Path:
     """Write one trajectory folder atomically (built in a temp folder, then renamed).
 
@@ -286,6 +302,8 @@ def write_gnm_trajectory(
         yaw: ``[T]`` radians, counter-clockwise from +x; stored as float64.
         images: ``T`` uint8 ``[H, W, 3]`` frames (an array ``[T, H, W, 3]`` or any sequence,
             e.g. :class:`~xembody.data.episode.Frames`), written as ``0.jpg .. T-1.jpg``.
+        extra_steps: more per-step fields for the pickle, key -> array ``[T, ...]`` (GNM's
+            own loader ignores them; :class:`GnmReader` reads them as step fields).
     """
     folder = Path(folder)
     position = np.asarray(position, dtype=np.float64)
@@ -297,11 +315,16 @@ def write_gnm_trajectory(
         )
     if len(images) != len(position):
         raise DataError(f"{folder}: {len(images)} images for T = {len(position)} poses")
+    extra = {key: np.asarray(value) for key, value in (extra_steps or {}).items()}
+    for key, value in extra.items():
+        if key in ("position", "yaw") or value.ndim == 0 or len(value) != len(position):
+            raise DataError(f"{folder}: extra step field '{key}': expected an array of T = "
+                            f"{len(position)} entries under a new key, got {list(value.shape)}")
     with atomic_dir(folder) as tmp:
         for t in range(len(position)):
             (tmp / f"{t}.jpg").write_bytes(_encode_jpeg(images[t], f"{folder} frame {t}"))
         with open(tmp / PICKLE_NAME, "wb") as handle:
-            pickle.dump({"position": position, "yaw": yaw}, handle, protocol=4)
+            pickle.dump({"position": position, "yaw": yaw, **extra}, handle, protocol=4)
     return folder
 
 

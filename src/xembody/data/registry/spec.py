@@ -151,11 +151,16 @@ class NavigationActionSpec:
         yaw_key: step field with yaw ``[T]`` in radians, counter-clockwise from +x.
         metric_waypoint_spacing: metres travelled per step on average; waypoint deltas are
             divided by it (GNM's ``metric_waypoint_spacing``).
+        drift_key: step field, bool ``[T]``: True where the motion from step t to t + 1 is a
+            deliberate perturbation, not the driver's goal-directed steering (the simulated
+            expert's excursions); a waypoint chunk is padded from such a step on unless the
+            sampler imitates drift (``sampling.imitate_drift``). None: every step is a label.
     """
 
     metric_waypoint_spacing: float
     position_key: str = "position"
     yaw_key: str = "yaw"
+    drift_key: str | None = None
 
     def validate(self):
         if not self.metric_waypoint_spacing > 0:

@@ -62,6 +62,9 @@ EARTH_RADIUS_M = 6378137.0  # the sphere of the BDD100K reader's projection
 START_TIME_MS = 1_500_000_000_000  # clip start times: this plus one minute per seed
 TEST_EVERY = 10
 SIM_INFO = "sim_info.json"
+# What a GNM recording holds; bump when it changes, so that caches recorded before are not
+# read as if they held it (2: traj_data.pkl carries the expert's ``drift`` flags).
+RECORDING_FORMAT = 2
 MAP_SIDECAR = "sim.json"
 
 
@@ -84,34 +87,6 @@ def check_pair(embodiment: str, scene: str) -> None:
                          f"'{scene}'")
 
 
-EXCURSION_LABELS = ("driven", "expert")
-MIN_SEGMENT_FRAMES = 4  # 1 s at 4 Hz: a shorter piece between two drifts is dropped
-
-
-def drift_free_segments(drift: np.ndarray, min_frames: int = MIN_SEGMENT_FRAMES
-                        ) -> list[tuple[int, int]]:
-    """The pieces of a run whose steps are all the expert's own: ``[(start, stop), ...]``
-    frame ranges (``stop`` exclusive) of at least ``min_frames`` frames.
-
-    ``drift`` bool [T - 1]: step t (frame t -> t + 1) was an excursion's held turn. A GNM
-    label is the poses that followed, so in the run as driven the frames before and during a
-    drift are labelled with it: a turn off the path that nothing in the view explains. Cut at
-    every drift step, each piece's labels are the expert's (pure pursuit back to the path and
-    along it) while its first frames are the perturbed states the drift left: DART's rule
-    (Laskey et al., 2017), states from the perturbed run and labels from the expert.
-    """
-    drift = np.asarray(drift, dtype=bool)
-    segments, start = [], 0
-    for t in np.flatnonzero(drift):
-        if t + 1 - start >= min_frames:
-            segments.append((start, int(t) + 1))  # frame t is reached by the expert's steps
-        start = int(t) + 1
-    stop = len(drift) + 1
-    if stop - start >= min_frames:
-        segments.append((start, stop))
-    return segments
-
-
 @dataclass(frozen=True)
 class NavRecordConfig:
     """What to record (everything that changes the trajectories' content)."""
@@ -124,7 +99,6 @@ class NavRecordConfig:
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
-    excursion_labels: str = "driven"  # or "expert": see drift_free_segments
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -139,12 +113,6 @@ class NavRecordConfig:
                              f"{self.runs_per_route!r}")
         if not self.route_spread >= 0:
             raise ValueError(f"route_spread: must be >= 0 m, got {self.route_spread}")
-        if self.excursion_labels not in EXCURSION_LABELS:
-            raise ValueError(f"excursion_labels: expected one of {list(EXCURSION_LABELS)}, "
-                             f"got {self.excursion_labels!r}")
-        if self.excursion_labels == "expert" and not self.excursion_rate:
-            raise ValueError("excursion_labels: 'expert' cuts the excursions' drift out of the "
-                             "labels; needs excursion_rate > 0")
         if self.route_spread and self.runs_per_route < 2:
             raise ValueError("route_spread: spreads the later runs of a route; needs "
                              "runs_per_route >= 2")
@@ -245,12 +213,12 @@ def _split_of(index: int) -> bool:
 def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], seed_start: int,
              keep_failures: bool) -> dict:
     robot = get_robot(config.embodiment)
-    return {"format": "xembody-sim-navigation", "embodiment": config.embodiment,
+    return {"format": "xembody-sim-navigation", "recording_format": RECORDING_FORMAT,
+            "embodiment": config.embodiment,
             "scene": config.task, "rate_hz": robot.control_rate_hz,
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
-            "excursion_labels": config.excursion_labels,
             "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
@@ -290,7 +258,6 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
-                       excursion_labels: str = "driven",
                        keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
@@ -298,17 +265,18 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     data, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
     layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
-    later run of it drives at most, see :func:`route_offset`; ``excursion_labels``:
-    ``"expert"`` writes each run as the pieces :func:`drift_free_segments` cuts it into,
-    trajectories ``seed_<seed>_<k>``); returns the dataset folder.
+    later run of it drives at most, see :func:`route_offset`); returns the dataset folder.
 
+    Each ``traj_data.pkl`` holds, beside GNM's ``position`` and ``yaw``, ``drift`` bool [T]:
+    True where the step from frame t to t + 1 was an excursion's held turn (the last entry is
+    False), which the sampler leaves out of the waypoint labels (``sampling.imitate_drift``).
     ``places.json`` (:mod:`xembody.data.places`) groups the trajectories by layout: the poses
     of one layout's runs share its frame."""
     check_pair(embodiment, scene)
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate, runs_per_route, route_spread, excursion_labels)
+                             redraw_rate, runs_per_route, route_spread)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
@@ -319,25 +287,18 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
 
         def write(i: int, episode: dict) -> tuple[dict, np.ndarray]:
             meta = episode["episode_metadata"]
-            run = f"seed_{meta['seed']:07d}"
-            pieces = {run: (0, len(episode["images"]))}
-            if config.excursion_labels == "expert":
-                pieces = {f"{run}_{k:02d}": segment for k, segment
-                          in enumerate(drift_free_segments(episode["drift"]))}
+            traj = f"seed_{meta['seed']:07d}"
             # a layout's runs go to one split: a held-out run must not share its places with
             # training runs (with runs_per_route 1, trajectory i's layout is the i-th)
             layout = meta["layout_seed"]
             if layout not in held_out:
                 held_out[layout] = _split_of(len(held_out))
-            for traj, (a, b) in pieces.items():
-                write_gnm_trajectory(stage / name / traj, episode["position"][a:b],
-                                     episode["yaw"][a:b], episode["images"][a:b])
-                splits["test" if held_out[layout] else "train"].append(traj)
-                layouts[traj] = layout
-            row = {"trajectory": run, **meta}
-            if config.excursion_labels == "expert":
-                row["pieces"] = [[traj, a, b] for traj, (a, b) in pieces.items()]
-            return row, episode["position"]
+            write_gnm_trajectory(stage / name / traj, episode["position"], episode["yaw"],
+                                 episode["images"],
+                                 {"drift": np.append(episode["drift"], False)})
+            splits["test" if held_out[layout] else "train"].append(traj)
+            layouts[traj] = layout
+            return {"trajectory": traj, **meta}, episode["position"]
 
         _record_into(stage, name, config, episodes, write, seed_start=seed_start,
                      workers=workers, keep_failures=keep_failures, progress=progress)

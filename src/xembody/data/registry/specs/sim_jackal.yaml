@@ -18,6 +18,8 @@ cameras:
 navigation:
   # the robot's mean step at 4 Hz, measured over the expert's runs in all four scenes
   metric_waypoint_spacing: 0.22
+  # True where the expert's step was an excursion's held turn (xembody.sim writes it)
+  drift_key: drift
 frame_check:
   verified: true
   note: >-
