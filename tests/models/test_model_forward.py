@@ -3,7 +3,7 @@ import torch
 
 from xembody.models.config import get_preset
 from xembody.models.heads import DiscreteHead, masked_sum
-from xembody.models.policy_model import PolicyModel
+from xembody.models.policy_model import PolicyModel, pad_value
 from xembody.models.unet import ConditionalUnet1D
 
 
@@ -56,6 +56,7 @@ def test_sampling_is_reproducible_with_a_generator(tiny, make_batch):
 def test_sum_reduction_matches_mean_and_counts(tiny, make_batch):
     batch = make_batch(tiny.config, 4)
     batch["action_pad"][0, 5:] = True
+    batch["actions"] = pad_value(batch["actions"], batch["action_pad"])  # as the data path pads
     mean = tiny(batch, generator=torch.Generator().manual_seed(1))
     sums = tiny(batch, generator=torch.Generator().manual_seed(1), reduction="sum")
     assert sums["action_count"].item() == (4 * 8 - 3) * 7

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 
@@ -42,21 +43,21 @@ def test_goal_masking_is_per_sample(tiny, make_batch):
     assert not torch.allclose(z1[1], z2[1])
 
 
-def test_padded_action_steps_do_not_change_the_loss(tiny, make_batch):
+def test_padded_action_steps_are_not_counted(tiny, make_batch):
     batch = make_batch(tiny.config, 4)
     batch["action_pad"][1, 3:] = True
     batch["action_pad"][2, :] = True
+    batch["actions"] = pad_value_of(batch)  # as the data path pads
 
     def loss(b):
         return tiny(b, generator=torch.Generator().manual_seed(3))
 
     base = loss(batch)
-    changed = {**batch, "actions": batch["actions"].clone()}
-    changed["actions"][batch["action_pad"]] = 0.9  # only padded steps
-    after = loss(changed)
-    assert after["diffusion_loss"].item() == base["diffusion_loss"].item()
-    assert after["loss"].item() == base["loss"].item()
+    sums = tiny(batch, generator=torch.Generator().manual_seed(3), reduction="sum")
+    assert sums["action_count"].item() == (4 * 8 - 5 - 8) * 7
+    assert torch.allclose(base["diffusion_loss"], sums["action_sum"] / sums["action_count"])
     # Control: a valid step does change it.
+    changed = {**batch, "actions": batch["actions"].clone()}
     changed["actions"][1, 0] = -0.9
     assert loss(changed)["diffusion_loss"].item() != base["diffusion_loss"].item()
 
@@ -92,14 +93,31 @@ def test_distance_loss_is_the_mean_over_visible_samples_only(tiny, make_batch):
     assert out["loss"].item() == out["diffusion_loss"].item()
 
 
-def test_padding_is_reset_to_zero_motion_and_last_gripper():
-    from xembody.models.policy_model import pad_like_the_data
+def test_the_pad_value_is_zero_motion_and_the_last_gripper():
+    from xembody.models.policy_model import pad_value
 
     actions = torch.arange(2 * 4 * 7, dtype=torch.float32).view(2, 4, 7) / 100
     pad = torch.tensor([[False, False, True, True], [True, False, True, False]])
-    out = pad_like_the_data(actions, pad)
+    out = pad_value(actions, pad)
     assert torch.equal(out[~pad], actions[~pad])
     assert torch.equal(out[0, 2:, :6], torch.zeros(2, 6))
     assert out[0, 2:, 6].tolist() == [actions[0, 1, 6].item()] * 2
     assert out[1, 0].tolist() == [0.0] * 7  # nothing valid before it
     assert out[1, 2, 6].item() == actions[1, 1, 6].item()
+
+
+def test_a_padded_step_off_the_pad_value_is_refused(tiny, make_batch):
+    batch = make_batch(tiny.config, 4)
+    batch["action_pad"][1, -2:] = True
+    batch["actions"][1, -2:] = pad_value_of(batch)[1, -2:]
+    tiny(batch)  # padded as the data path pads: accepted
+    batch["actions"][1, -1, 0] = 0.5  # motion left in a padded step would leak into the denoiser
+    with pytest.raises(ValueError, match=r"actions: padded step \[sample, step\] = \[1, 7\] "
+                                         r"holds \[0.5, .*expected the pad value"):
+        tiny(batch)
+
+
+def pad_value_of(batch):
+    from xembody.models.policy_model import pad_value
+
+    return pad_value(batch["actions"], batch["action_pad"])

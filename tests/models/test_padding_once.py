@@ -1,8 +1,7 @@
-"""The loader already pads chunks as the model's ``pad_like_the_data`` would: on every loader
-sample with at least one valid step the model's pass changes nothing. (Far-goal samples, all
-padded, keep their real actions; their action loss is masked entirely, so the model's reset of
-them changes no loss either.) The model keeps its pass for batches from other sources
-(tests/models/test_model_masking.py)."""
+"""Chunks are padded once, by the data path (``xembody.data.alignment``; far goals by the
+sampler): every loader sample holds the pad value in its padded steps, all-padded far goals
+included, so the model's check accepts them; the model pads nothing itself and refuses a batch
+from another source that breaks the contract (tests/models/test_model_masking.py)."""
 
 from pathlib import Path
 
@@ -12,12 +11,12 @@ from xembody.config import from_dict
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture, MixtureConfig
 from xembody.data.sampling import SamplingConfig
-from xembody.models.policy_model import pad_like_the_data
+from xembody.models.policy_model import pad_value
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_loader_chunks_are_already_padded_like_the_model_pads_them():
+def test_loader_chunks_hold_the_pad_value_in_every_padded_step():
     mixture = Mixture(from_dict(MixtureConfig, {
         "data_root": str(ROOT / "tests/fixtures"),
         "datasets": [{"spec": "bridge", "path": "rlds/bridge/0.1.0", "weight": 1.0},
@@ -30,8 +29,7 @@ def test_loader_chunks_are_already_padded_like_the_model_pads_them():
     for batch in loader:
         actions, pad = batch["actions"], batch["action_pad"]
         some_valid = ~pad.all(dim=1)
-        reset = pad_like_the_data(actions, pad)
-        assert torch.equal(reset[some_valid], actions[some_valid])
+        assert torch.equal(pad_value(actions, pad), actions)
         partly += int((pad.any(dim=1) & some_valid).sum())
         all_padded += int((~some_valid).sum())
     assert partly > 0 and all_padded > 0  # both kinds were drawn

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from xembody.models.policy_model import PolicyModel
+from xembody.models.policy_model import PolicyModel, pad_value
 from xembody.train.config import TrainConfig
 from xembody.train.loop import Learner, optimizer_step
 from xembody.train.runtime import Runtime
@@ -34,7 +34,8 @@ def _batch(cfg, b: int, start: int, seed: int) -> dict[str, torch.Tensor]:
                                  generator=g),
             "goal": torch.randint(0, 256, (b, s, s, 3), dtype=torch.uint8, generator=g),
             "goal_mask": torch.arange(b) % 2 == 1,
-            "actions": torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1, "action_pad": pad,
+            "actions": pad_value(torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1, pad),
+            "action_pad": pad,
             "distance": torch.randint(4, 9, (b,), generator=g).float(),
             "sample_index": torch.arange(start, start + b)}
 

@@ -164,9 +164,9 @@ def draw_sample(
     if (index.spec.is_navigation and config.navigation_far_goal_prob > 0
             and rng.random() < config.navigation_far_goal_prob):
         far = _far_goal(t, entry.length, goal_max, rng)
-        if far is not None:
+        if far is not None:  # the actions do not lead there: none is a label
             goal_index, distance, goal_mask = far, goal_max, False
-            pad = np.ones_like(pad)
+            raw, pad = np.zeros_like(raw), np.ones_like(pad)
     goal_entry = entry
     # a hidden goal is never seen: no other run's episode is read for it
     if (far is None and not goal_mask and index.spec.is_navigation

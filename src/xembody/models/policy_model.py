@@ -154,7 +154,7 @@ class PolicyModel(nn.Module):
             self.check_targets(batch)
         goal_mask = self._effective_goal_mask(batch)
         z = self.encode(batch["obs"], batch.get("goal"), goal_mask)
-        actions = pad_like_the_data(batch["actions"].to(z.dtype), batch["action_pad"])
+        actions = batch["actions"].to(z.dtype)
         if isinstance(self.action_head, DiffusionHead):
             per_entry = self.action_head.loss(z, actions, noise, timesteps, generator)
         else:
@@ -233,7 +233,8 @@ class PolicyModel(nn.Module):
             raise ValueError(f"goal_mask: expected bool [{b}] (True = goal hidden), got {got}")
 
     def check_targets(self, batch: Mapping[str, torch.Tensor]) -> None:
-        """ValueError for missing, misshapen or non-finite training targets."""
+        """ValueError for missing, misshapen or non-finite training targets, and for padded
+        action steps that do not hold the pad value (:func:`pad_value`)."""
         c = self.config
         required = ["obs", "actions", "action_pad", "distance"]
         if c.goal_conditioned:
@@ -253,6 +254,13 @@ class PolicyModel(nn.Module):
         if pad.dtype != torch.bool or tuple(pad.shape) != (b, c.chunk):
             raise ValueError(f"action_pad: expected bool [{b}, {c.chunk}], got {pad.dtype} "
                              f"{list(pad.shape)}")
+        off_contract = (actions != pad_value(actions, pad)).any(dim=-1) & pad
+        if off_contract.any():  # the denoiser sees the whole chunk: a padded step's value leaks
+            sample, step = off_contract.nonzero()[0].tolist()
+            raise ValueError(f"actions: padded step [sample, step] = [{sample}, {step}] holds "
+                             f"{actions[sample, step].tolist()}; expected the pad value (zero "
+                             "motion, the gripper of the last unpadded step before it, 0 if "
+                             "none), as xembody.data.alignment pads")
         if not dist.is_floating_point() or tuple(dist.shape) != (b,):
             raise ValueError(f"distance: expected float [{b}], got {dist.dtype} "
                              f"{list(dist.shape)}")
@@ -261,15 +269,10 @@ class PolicyModel(nn.Module):
             raise ValueError(f"distance: non-finite value at sample {bad}; expected steps")
 
 
-def pad_like_the_data(actions: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
-    """Reset padded steps to the data contract's pad value: zero motion, and the gripper of
-    the last valid step before them (0 if there is none).
-
-    actions float [B, K, 7], pad bool [B, K] -> float [B, K, 7]. The denoiser sees the whole
-    chunk, so whatever sits in padded steps would leak into the predictions for valid steps;
-    after this the loss depends on valid steps only. A loader that pads as the contract says
-    already delivers these values, so for it this changes nothing.
-    """
+def pad_value(actions: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
+    """The data contract's value of every step, float [B, K, 7], for actions float [B, K, 7]
+    and pad bool [B, K]: ``actions`` where unpadded; zero motion and the gripper of the last
+    unpadded step before it (0 if there is none) where padded."""
     k = actions.shape[1]
     steps = torch.arange(k, device=actions.device).expand_as(pad)
     last_valid = torch.where(pad, -1, steps).cummax(dim=1).values
