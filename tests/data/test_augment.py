@@ -69,6 +69,28 @@ def test_history_frames_share_one_draw_and_only_the_goal_moves():
     assert np.array_equal(sample["goal"], frame)  # the input sample is left alone
 
 
+def test_a_distance_only_shift_moves_only_goals_without_action_labels():
+    frame = np.random.default_rng(0).integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    labelled = {"obs": frame[None], "goal": frame.copy(), "action_pad": np.zeros(4, bool)}
+    distance_only = {**labelled, "action_pad": np.ones(4, bool)}
+    scoped = AugmentConfig(domains="all", goal_shift_px=4, goal_shift_scope="distance_only")
+    everywhere = AugmentConfig(domains="all", goal_shift_px=4)
+    moved = {"labelled": 0, "distance_only": 0, "all": 0}
+    for seed in range(8):
+        moved["labelled"] += not np.array_equal(
+            augment_sample(labelled, scoped, np.random.default_rng(seed))["goal"], frame)
+        moved["distance_only"] += not np.array_equal(
+            augment_sample(distance_only, scoped, np.random.default_rng(seed))["goal"], frame)
+        moved["all"] += not np.array_equal(
+            augment_sample(labelled, everywhere, np.random.default_rng(seed))["goal"], frame)
+    assert moved["labelled"] == 0 and moved["distance_only"] >= 6 and moved["all"] >= 6
+    # the same number of draws either way: the next draw of the generator is the same
+    rngs = [np.random.default_rng(3), np.random.default_rng(3)]
+    augment_sample(labelled, scoped, rngs[0])
+    augment_sample(labelled, everywhere, rngs[1])
+    assert rngs[0].random() == rngs[1].random()
+
+
 def test_only_training_samples_of_the_chosen_domains_are_augmented():
     sampling = dataclasses.replace(SAMPLING, augment=AugmentConfig(
         domains="navigation", goal_shift_px=2, brightness=0.3))
@@ -88,9 +110,11 @@ def test_only_training_samples_of_the_chosen_domains_are_augmented():
 
 
 @pytest.mark.parametrize("field, value", [("goal_shift_px", -1), ("brightness", 1.0),
-                                          ("saturation", -0.1), ("domains", "arms")])
+                                          ("saturation", -0.1), ("domains", "arms"),
+                                          ("goal_shift_scope", "actions")])
 def test_bad_augment_settings_name_the_field(field, value):
-    with pytest.raises(ConfigError, match=field if field != "domains" else "augment"):
+    literal = field in ("domains", "goal_shift_scope")
+    with pytest.raises(ConfigError, match=field if not literal else "augment"):
         from_dict(SamplingConfig, {"augment": {field: value}}, "sampling")
 
 

@@ -80,6 +80,27 @@ def test_place_goals_come_from_another_run_at_the_place_with_this_runs_label(run
     assert sorted(int(s) for _, s in table.candidates(a, t)) == [t, t]
 
 
+def test_place_goals_can_teach_the_distance_only(runs):
+    index = _index(runs)
+    a = next(e for e in index.entries["train"] if e.ref.episode_id == "a")
+    cfg = SamplingConfig(context=1, chunk_size=4, navigation_goal_range=(0, 5),
+                         navigation_place_goal_prob=1.0, navigation_place_radius=(0.08, 0.3),
+                         navigation_place_goal_actions=False,
+                         image_size=(16, 16), goal_mask_prob=0.0, short_episodes="keep")
+    labelled = SamplingConfig(**{**cfg.__dict__, "navigation_place_goal_actions": True})
+    for i in range(10):
+        s = draw_sample(index, a, 10, np.random.default_rng(i), cfg)
+        with_actions = draw_sample(index, a, 10, np.random.default_rng(i), labelled)
+        assert s["place_goal"] and s["distance"] == with_actions["distance"]
+        np.testing.assert_array_equal(s["goal"], with_actions["goal"])  # the same draw
+        assert s["action_pad"].all() and not with_actions["action_pad"].any()
+        np.testing.assert_array_equal(s["actions"], index.stats.normalize(np.zeros((4, 7))))
+    # the run's own goals keep their actions
+    own = SamplingConfig(**{**cfg.__dict__, "navigation_place_radius": (0.01, 0.3)})
+    s = draw_sample(index, a, 10, np.random.default_rng(0), own)
+    assert not s["place_goal"] and not s["action_pad"].any()
+
+
 def test_without_places_or_a_match_the_goal_is_this_runs_own_frame(runs):
     index = _index(runs)
     a = next(e for e in index.entries["train"] if e.ref.episode_id == "a")

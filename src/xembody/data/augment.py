@@ -10,9 +10,11 @@ distance. The paper trains without augmentation; this is off unless configured.
 
 Only the goal is shifted (DrQ's random shift: pad by edge replication, crop back at a random
 offset). A small yaw or sideways offset of the camera moves the image by a few pixels; shifting
-the goal says "the same place, seen from a little aside", which changes neither the distance
-nor the actions, while shifting the history would stand for a turned robot whose waypoints (in
-its own frame) are then wrong. Written here in numpy on
+the goal says "the same place, seen from a little aside", which does not change the distance,
+while shifting the history would stand for a turned robot whose waypoints (in its own frame)
+are then wrong. A goal seen from aside is also a goal a little elsewhere, which the unchanged
+waypoints do not reach, so ``goal_shift_scope: distance_only`` shifts only the goals of
+samples that carry no action label. Written here in numpy on
 the uint8 sample because it runs in the sampler process per sample, seeded by the sample's own
 generator (so resume and DDP stay exact); torchvision's transforms would draw from the global
 torch RNG.
@@ -40,6 +42,10 @@ class AugmentConfig:
             ``all``, or ``none`` (the default: the paper trains without augmentation).
         goal_shift_px: the goal is shifted by up to this many pixels in x and y (uniform
             integers); the history is not.
+        goal_shift_scope: ``all`` (the default) shifts every augmented sample's goal;
+            ``distance_only`` only the goals of samples without an action label (every
+            ``action_pad`` True: far goals, place goals that teach the distance only), so that
+            the waypoints are learnt from goals seen from where they lead.
         brightness, contrast, saturation: factors uniform in ``[1 - v, 1 + v]`` (0 =
             unchanged), drawn once for the whole history and once for the goal; brightness
             scales the pixels, contrast scales them about the image mean, saturation about the
@@ -48,6 +54,7 @@ class AugmentConfig:
 
     domains: Literal["none", "navigation", "all"] = "none"
     goal_shift_px: int = 0
+    goal_shift_scope: Literal["all", "distance_only"] = "all"
     brightness: float = 0.0
     contrast: float = 0.0
     saturation: float = 0.0
@@ -96,7 +103,7 @@ def _colour(frames: np.ndarray, brightness: float, contrast: float,
 
 
 def augment_group(frames: np.ndarray, config: AugmentConfig, rng: np.random.Generator,
-                  shift_px: int = 0) -> np.ndarray:
+                  shift_px: int = 0, hold_still: bool = False) -> np.ndarray:
     """One random shift (up to ``shift_px``) and colour change, alike for every frame.
 
     Args:
@@ -104,6 +111,8 @@ def augment_group(frames: np.ndarray, config: AugmentConfig, rng: np.random.Gene
         config: the colour settings.
         rng: the sample's generator; a fixed number of draws whatever the settings.
         shift_px: the largest shift in x and y, in pixels.
+        hold_still: draw the shift but do not apply it (so the generator's later draws, and
+            with them the rest of the sample stream, do not depend on whether it applied).
 
     Returns:
         uint8 ``[N, H, W, 3]``.
@@ -112,7 +121,7 @@ def augment_group(frames: np.ndarray, config: AugmentConfig, rng: np.random.Gene
     dy, dx = (int(v) for v in rng.integers(-s, s + 1, size=2))
     factors = rng.uniform(-1.0, 1.0, size=3) * np.array(
         [config.brightness, config.contrast, config.saturation]) + 1.0
-    out = _shift(frames, dy, dx) if dy or dx else frames
+    out = _shift(frames, dy, dx) if (dy or dx) and not hold_still else frames
     if np.any(factors != 1.0):
         out = _colour(out, *factors)
     return out
@@ -122,6 +131,9 @@ def augment_sample(sample: dict[str, np.ndarray], config: AugmentConfig,
                    rng: np.random.Generator) -> dict[str, np.ndarray]:
     """The sample with its history (colour) and its goal (shift and colour) drawn apart."""
     sample = dict(sample)
+    labelled_goal = (config.goal_shift_scope == "distance_only"
+                     and not sample["action_pad"].all())
     sample["obs"] = augment_group(sample["obs"], config, rng)
-    sample["goal"] = augment_group(sample["goal"][None], config, rng, config.goal_shift_px)[0]
+    sample["goal"] = augment_group(sample["goal"][None], config, rng, config.goal_shift_px,
+                                   hold_still=labelled_goal)[0]
     return sample

@@ -43,6 +43,11 @@ class SamplingConfig:
             trajectory's actions (:mod:`xembody.data.places`). Needs a dataset with
             ``places.json``; elsewhere, where no other run passed that place, and for hidden
             goals, the goal stays. 0 (the default) draws nothing extra.
+        navigation_place_goal_actions: whether a place goal labels this trajectory's actions
+            too (True, the default) or teaches the distance only (False: ``action_pad`` all
+            True). Another run's frame is a view from up to the place radius aside, where the
+            waypoints of this run do not lead: as an action label it is noise in exactly the
+            sideways offset the action head must learn to correct (docs/data.md, "Sampling").
         navigation_place_radius: (metres, radians): another run's frame is at the place when
             its pose is within this distance and heading.
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
@@ -71,6 +76,7 @@ class SamplingConfig:
     navigation_far_goal_prob: float = 0.0
     navigation_place_goal_prob: float = 0.0
     navigation_place_radius: tuple[float, float] = (0.2, 0.3)
+    navigation_place_goal_actions: bool = True
     imitate_drift: bool = False
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
@@ -176,6 +182,8 @@ def draw_sample(
         match = table.match(entry, goal_index, rng) if table is not None else None
         if match is not None and camera in match[0].cameras:
             goal_entry, goal_index = match
+            if not config.navigation_place_goal_actions:
+                raw, pad = np.zeros_like(raw), np.ones_like(pad)
 
     history = history_indices(t, config.context)
     wanted = sorted(set(history + ([goal_index] if goal_entry is entry else [])))
