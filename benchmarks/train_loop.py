@@ -153,7 +153,6 @@ def run_model_only(args, variant: dict) -> dict:
     mixture = Mixture(MixtureConfig.from_file(config.mixture_path()), config.sampling_config())
     loader, _ = make_loader(mixture, config.batch_size, seed=0, num_workers=0)
     batch = next(iter(loader))
-    batch.pop("sample_index")
     torch.manual_seed(0)
     model = PolicyModel(config.model_config())
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)

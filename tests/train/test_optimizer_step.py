@@ -25,7 +25,7 @@ def _setup(tmp_path):
     return config, model_config, learner
 
 
-def _batch(cfg, b: int, start: int, seed: int) -> dict[str, torch.Tensor]:
+def _batch(cfg, b: int, seed: int) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
     s = cfg.image_size
     pad = torch.zeros(b, cfg.chunk, dtype=torch.bool)
@@ -37,7 +37,8 @@ def _batch(cfg, b: int, start: int, seed: int) -> dict[str, torch.Tensor]:
             "actions": pad_value(torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1, pad),
             "action_pad": pad,
             "distance": torch.randint(4, 9, (b,), generator=g).float(),
-            "sample_index": torch.arange(start, start + b)}
+            "noise": torch.randn(b, cfg.noise_draws, cfg.chunk, 7, generator=g),
+            "timesteps": torch.randint(cfg.diffusion_iters, (b, cfg.noise_draws), generator=g)}
 
 
 def test_targets_are_checked_once_per_micro_batch_on_the_cpu(tmp_path, monkeypatch):
@@ -55,7 +56,7 @@ def test_targets_are_checked_once_per_micro_batch_on_the_cpu(tmp_path, monkeypat
 
     monkeypatch.setattr(PolicyModel, "check_targets", recording_check)
     monkeypatch.setattr(PolicyModel, "forward", recording_forward)
-    batches = [_batch(model_config, 4, 0, 1), _batch(model_config, 4, 4, 2)]
+    batches = [_batch(model_config, 4, 1), _batch(model_config, 4, 2)]
     result = optimizer_step(learner, batches, 0, config, model_config, CPU)
     assert seen == ["cpu", "cpu"] and forward_checks == [True, True]
     assert all(math.isfinite(v) for v in (result.loss, result.grad_norm, result.lr))
@@ -65,10 +66,10 @@ def test_targets_are_checked_once_per_micro_batch_on_the_cpu(tmp_path, monkeypat
 
 def test_the_counts_are_the_models(tmp_path):
     _, model_config, learner = _setup(tmp_path)
-    batch = _batch(model_config, 4, 0, 1)
+    batch = _batch(model_config, 4, 1)
     actions, visible = learner.model.loss_counts(batch)
     assert (actions.item(), visible.item()) == ((4 * model_config.chunk - 3) * 7, 2)
-    terms = learner.model({k: v for k, v in batch.items() if k != "sample_index"},
+    terms = learner.model({k: v for k, v in batch.items() if k not in ("noise", "timesteps")},
                           reduction="sum")
     assert terms["action_count"].item() == actions.item()
     assert terms["distance_count"].item() == visible.item()
@@ -76,12 +77,12 @@ def test_the_counts_are_the_models(tmp_path):
 
 def test_a_nan_target_is_refused_before_the_weights_change(tmp_path):
     config, model_config, learner = _setup(tmp_path)
-    bad = _batch(model_config, 4, 4, 2)
+    bad = _batch(model_config, 4, 2)
     bad["actions"][1, 3, 2] = float("nan")
     before = {k: v.clone() for k, v in learner.model.state_dict().items()}
     with pytest.raises(ValueError, match=r"actions: non-finite value \(NaN/inf\) at "
                                          r"\[sample, step, dim\] = \[1, 3, 2\]"):
-        optimizer_step(learner, [_batch(model_config, 4, 0, 1), bad], 0, config, model_config,
+        optimizer_step(learner, [_batch(model_config, 4, 1), bad], 0, config, model_config,
                        CPU)
     after = learner.model.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before)

@@ -20,23 +20,22 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from xembody.data.mixture import Mixture
+from xembody.data.mixture import Mixture, NoiseDraws
 
 
 class MixtureDataset(Dataset):
-    """``dataset[g]`` is sample ``g`` of the mixture stream with ``seed`` (numpy arrays)."""
+    """``dataset[g]`` is sample ``g`` of the mixture stream with ``seed`` (numpy arrays), with
+    its diffusion noise when ``noise`` is given (:class:`~xembody.data.mixture.NoiseDraws`)."""
 
-    def __init__(self, mixture: Mixture, seed: int, split: str = "train"):
+    def __init__(self, mixture: Mixture, seed: int, split: str = "train",
+                 noise: NoiseDraws | None = None):
         self.mixture = mixture
         self.seed = seed
         self.split = split
+        self.noise = noise
 
     def __getitem__(self, g: int) -> dict[str, np.ndarray]:
-        sample = self.mixture.sample(int(g), self.seed, self.split)
-        # the global stream position: lets training draw per-sample noise that does not depend
-        # on how samples are spread over ranks and micro-batches
-        sample["sample_index"] = np.int64(g)
-        return sample
+        return self.mixture.sample(int(g), self.seed, self.split, self.noise)
 
     def __len__(self) -> int:  # the stream is unbounded; DataLoader only needs this for len()
         return 2**62
@@ -98,17 +97,19 @@ def make_loader(
     prefetch_factor: int = 2,
     pin_memory: bool = False,
     start_method: str = "forkserver",
+    noise: NoiseDraws | None = None,
 ) -> tuple[DataLoader, ResumableSampler]:
     """A DataLoader over the mixture's stream for one rank, and its resumable sampler.
 
     ``start`` and ``num_samples`` count this rank's samples. Batches are dicts of tensors with the
-    keys of the training sample (docs/architecture.md). Workers start with ``forkserver`` by default: a plain
+    keys of the training sample (docs/architecture.md), plus ``noise`` [B, n, K, 7] and
+    ``timesteps`` [B, n] when ``noise`` is given (training draws them so). Workers start with ``forkserver`` by default: a plain
     fork copies native library state (FFmpeg's decoder threads and locks after PyAV was used in
     the parent) and a worker then hangs in its first video decode.
     """
     sampler = ResumableSampler(rank, world_size, start, num_samples)
     loader = DataLoader(
-        MixtureDataset(mixture, seed, split),
+        MixtureDataset(mixture, seed, split, noise),
         batch_size=batch_size,
         sampler=sampler,
         num_workers=num_workers,

@@ -8,8 +8,9 @@ their configured weights, and navigation datasets by their number of trajectorie
 rule), unless ``navigation_weighting: weights``.
 
 Sample ``i`` of a mixture with seed ``s`` is a pure function of ``(s, i)``: its own random
-generator picks the dataset, the step and everything else. That is what makes loading
-deterministic for any number of workers and ranks, and resumable from a sample position.
+generator picks the dataset, the step and everything else, the diffusion noise of its loss
+included (:class:`NoiseDraws`). That is what makes loading and training deterministic for any
+number of workers, ranks and micro-batches, and resumable from a sample position.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Literal
 import numpy as np
 
 from xembody.config import ConfigError, load_config
+from xembody.data.alignment import ACTION_DIM
 from xembody.data.augment import augment_sample
 from xembody.data.episode import DataError
 from xembody.data.frame_cache import check_plan, ensure_frame_stores
@@ -35,6 +37,24 @@ from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 log = logging.getLogger(__name__)
 
 MAX_REDRAWS = 8
+
+
+@dataclass(frozen=True)
+class NoiseDraws:
+    """The diffusion loss's randomness, drawn by each training sample from its own generator.
+
+    A sample drawn with it carries ``noise`` float32 [draws, K, 7] (standard normal, K the
+    sampling's ``chunk_size``) and ``timesteps`` int64 [draws] (uniform in [0, iters)), drawn
+    after everything else, so the rest of the sample is the one drawn without it.
+    """
+
+    draws: int
+    iters: int
+
+    def __post_init__(self):
+        if self.draws < 1 or self.iters < 1:
+            raise ConfigError(f"noise draws: need draws >= 1 and iters >= 1, got {self.draws}, "
+                              f"{self.iters}")
 DOMAIN_GROUP = {"manipulation": "manipulation", "navigation": "navigation", "driving": "navigation"}
 
 
@@ -243,16 +263,23 @@ class Mixture:
         w = self.weights * present
         return w / w.sum()
 
-    def sample(self, i: int, seed: int, split: str = "train") -> dict[str, np.ndarray]:
+    def sample(self, i: int, seed: int, split: str = "train",
+               noise: NoiseDraws | None = None) -> dict[str, np.ndarray]:
         """Sample number ``i`` of the stream with ``seed``: a pure function of (seed, i, split).
 
+        ``noise``: also draw the sample's diffusion noise and timesteps (:class:`NoiseDraws`).
         With ``skip_bad`` a sample whose frames cannot be decoded is logged, counted in
         ``sample_skips`` and replaced by a redraw from a derived generator (still deterministic).
         """
         for attempt in range(MAX_REDRAWS + 1):
             rng = np.random.default_rng([seed, i, 0 if split == "train" else 1, attempt])
             try:
-                return self._draw(rng, split)
+                sample = self._draw(rng, split)
+                if noise is not None:
+                    shape = (noise.draws, self.sampling.chunk_size, ACTION_DIM)
+                    sample["noise"] = rng.standard_normal(shape, dtype=np.float32)
+                    sample["timesteps"] = rng.integers(noise.iters, size=noise.draws)
+                return sample
             except DataError as exc:
                 if not self.skip_bad or attempt == MAX_REDRAWS:
                     raise

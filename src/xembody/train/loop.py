@@ -25,7 +25,7 @@ from torch.optim.swa_utils import AveragedModel
 
 from xembody.config import ConfigError, to_dict
 from xembody.data.loader import make_loader
-from xembody.data.mixture import Mixture, MixtureConfig
+from xembody.data.mixture import Mixture, MixtureConfig, NoiseDraws
 from xembody.models.config import ModelConfig
 from xembody.models.policy_model import PolicyModel
 from xembody.train import checkpoint as ckpt
@@ -36,34 +36,12 @@ from xembody.train.validation import validate
 
 log = logging.getLogger(__name__)
 
-NOISE_STREAM = 0x5EED
-
-
 def lr_factor(step: int, warmup: int, total: int, min_ratio: float) -> float:
     """Linear warmup to 1 over ``warmup`` steps, then cosine to ``min_ratio`` at ``total``."""
     if warmup > 0 and step < warmup:
         return (step + 1) / warmup
     progress = min(1.0, (step - warmup) / max(1, total - warmup))
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
-
-
-def sample_noise(indices: torch.Tensor, seed: int, chunk: int, action_dim: int, iters: int,
-                 draws: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """Diffusion noise and timesteps for each sample, from its stream index.
-
-    Returns noise [B, K, A] and timesteps [B] (``draws`` == 1), else [B, n, K, A] and [B, n].
-    One small generator per sample: the same sample gets the same noise on any rank, in any
-    micro-batch, after any resume.
-    """
-    noise, steps = [], []
-    for g in indices.tolist():
-        gen = torch.Generator().manual_seed((seed * 1_000_003 + g * 7919 + NOISE_STREAM) % 2**63)
-        steps.append(torch.randint(iters, (draws,), generator=gen))
-        noise.append(torch.randn(draws, chunk, action_dim, generator=gen))
-    noise_t, steps_t = torch.stack(noise), torch.stack(steps)
-    if draws == 1:
-        noise_t, steps_t = noise_t[:, 0], steps_t[:, 0]
-    return noise_t.to(device), steps_t.to(device)
 
 
 def ema_with_warmup(decay: float):
@@ -147,8 +125,9 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
     each micro-batch, gradient clipping, the AdamW step, the LR schedule's step, the EMA update.
 
     ``micro_batches``: the loader's CPU batches of this step (the batch contract of
-    :mod:`xembody.models.policy_model`, plus ``sample_index`` int64 [B], each sample's position
-    in the data stream, which seeds its diffusion noise). Their targets are checked on the CPU
+    :mod:`xembody.models.policy_model`, plus ``noise`` float32 [B, n, K, 7] and ``timesteps``
+    int64 [B, n], the diffusion draws each sample made from its own generator,
+    :class:`~xembody.data.mixture.NoiseDraws`). Their targets are checked on the CPU
     (ValueError, as :meth:`PolicyModel.check_targets`), so the check costs no device sync. A
     micro-batch's loss is its summed action and distance errors divided by the GLOBAL counts
     (:meth:`PolicyModel.loss_counts` over every micro-batch and rank), so the gradient does not
@@ -168,9 +147,9 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
     sums = torch.zeros(2, dtype=torch.float64, device=runtime.device)  # the step's two losses
     for j, batch in enumerate(micro_batches):
         batch = to_device(batch, runtime.device)
-        noise, timesteps = sample_noise(batch.pop("sample_index"), config.seed, model_config.chunk,
-                                        7, model_config.diffusion_iters, model_config.noise_draws,
-                                        runtime.device)
+        noise, timesteps = batch.pop("noise"), batch.pop("timesteps")
+        if model_config.noise_draws == 1:  # the model's single-draw shapes: [B, K, A], [B]
+            noise, timesteps = noise[:, 0], timesteps[:, 0]
         last = world == 1 or j == accum - 1
         sync = contextlib.nullcontext() if last else learner.wrapped.no_sync()
         with sync, torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
@@ -358,7 +337,9 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
     loader, _ = make_loader(mixture, micro, seed=config.seed, rank=runtime.rank,
                             world_size=runtime.world_size, start=position, num_workers=workers,
                             prefetch_factor=config.data.prefetch_factor,
-                            pin_memory=runtime.device.type == "cuda")
+                            pin_memory=runtime.device.type == "cuda",
+                            noise=NoiseDraws(model_config.noise_draws,
+                                             model_config.diffusion_iters))
     batches = iter(loader)
     logger = Logger(out, runtime, config)
     save = _checkpoint_writer(ckpt_root, learner, mixture, config, model_config, changes, runtime)
