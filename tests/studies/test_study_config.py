@@ -11,7 +11,7 @@ import yaml
 from xembody.cli.main import main
 from xembody.config import ConfigError
 from xembody.studies.config import load_study, study_names
-from xembody.studies.runner import fingerprint
+from xembody.studies.run_folder import fingerprint
 
 STUDIES = Path(__file__).resolve().parents[2] / "configs" / "studies"
 PAPER = ["action_head", "embedding", "goal_conditioning", "manip_helps_nav", "model_scale",

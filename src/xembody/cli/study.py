@@ -84,7 +84,8 @@ def cmd_study(args) -> int:
 
 def _list(args) -> int:
     from xembody.studies.config import default_studies_dir, load_study, study_names
-    from xembody.studies.runner import default_out, finished_arms
+    from xembody.studies.run_folder import default_out
+    from xembody.studies.runner import finished_arms
 
     folder = args.configs or default_studies_dir()
     names = study_names(folder)
@@ -109,13 +110,8 @@ def _list(args) -> int:
 
 def _run(args, ref: str) -> int:
     from xembody.studies.config import load_study
-    from xembody.studies.runner import (
-        Terminated,
-        default_out,
-        main_detached,
-        open_run_folder,
-        run_study,
-    )
+    from xembody.studies.run_folder import default_out, open_run_folder
+    from xembody.studies.runner import Terminated, main_detached, run_study
 
     study = load_study(ref, args.configs).at_budget(args.budget)
     out = args.out or default_out(study)

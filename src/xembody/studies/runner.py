@@ -1,23 +1,8 @@
 """``run_study``: record once, train each arm, evaluate each checkpoint, report; resumable.
 
-The run folder (``runs/studies/NAME/``)::
-
-    study.json          study format, name, budget, xembody version (a folder of another
-                        format or study is refused)
-    study.yaml          the study as run (at its budget)
-    study.log           what ran, when, how long
-    results.json, results.md, <suite>.png, navigation_by_robot.png
-    maps/               the navigation suite's maps, recorded once for every arm
-    arms/<arm>/arm.json the arm's fingerprint and everything it hashes; its training sessions
-    arms/<arm>/configs/ mixture.yaml and train.yaml (``xembody train --config`` reruns it)
-    arms/<arm>/run/     the training run (checkpoints, TensorBoard)
-    arms/<arm>/eval/    its evaluation (videos, navigation traces)
-    arms/<arm>/done.json  written atomically once the arm is evaluated: a finished arm
-    retired/            arms (or evaluations) moved aside by --retrain-changed or a changed
-                        evaluation, never deleted
-
-Recordings go to a cache shared by every arm and every study (``runs/studies/_data``), one
-folder per recording spec (its hash in the name), complete once ``recording.json`` is in it.
+The run folder's layout and bookkeeping are in :mod:`xembody.studies.run_folder`, the
+recordings cache in :mod:`xembody.studies.recordings`; this module decides what each arm
+needs and runs it.
 
 Per arm, in the study's order: skipped when ``done.json`` holds its fingerprint (and the
 evaluation's); evaluated again when only the evaluation changed; trained on (``--resume``
@@ -29,127 +14,34 @@ config, unless ``retrain_changed`` (the old arm goes to ``retired/``).
 from __future__ import annotations
 
 import contextlib
-import fcntl
-import hashlib
-import json
-import math
 import os
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
-from typing import Any
 
 import yaml
 
 from xembody import __version__
 from xembody.atomic import atomic_path, write_json_atomic
 from xembody.config import ConfigError, to_dict
-from xembody.studies.config import STUDY_FORMAT, Arm, Recording, StudyConfig
-
-STUDY_FILE = "study.json"
-DONE_FILE = "done.json"
-ARM_FILE = "arm.json"
-RECORDING_FILE = "recording.json"
-
-
-def default_out(study: StudyConfig, root: Path = Path("runs/studies")) -> Path:
-    """``runs/studies/NAME`` at budget 1, ``runs/studies/NAME-budget<F>`` at any other, so a
-    smoke run never mixes with the study's results."""
-    return root / (study.name if study.budget == 1 else f"{study.name}-budget{study.budget:g}")
-
-
-def default_data_dir(out: Path) -> Path:
-    """The recordings cache beside the study folders (``_data`` is no study's name)."""
-    return out.parent / "_data"
-
-
-def fingerprint(material: Any) -> str:
-    return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def _read_json(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        return None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: unreadable ({exc}); move it away to run that arm again") from None
-
-
-def _clock(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
-def _now() -> str:
-    return datetime.now().astimezone().isoformat(timespec="seconds")
-
-
-def _finite(value):
-    """JSON-safe: NaN and infinities as null, recursively."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
-class StudyLog:
-    """``study.log`` (every line time-stamped) and the progress lines on stdout."""
-
-    def __init__(self, path: Path, echo: bool = True):
-        self.path, self.echo = path, echo
-
-    def __call__(self, message: str) -> None:
-        with open(self.path, "a") as f:
-            f.write(f"{_now()} {message}\n")
-        if self.echo:
-            print(message, flush=True)
-
-
-# ------------------------------------------------------------------------ the run folder
-def open_run_folder(study: StudyConfig, out: Path) -> None:
-    """Create ``out`` for ``study`` or check that it is this study's, of this format.
-    ConfigError for a folder of another study format, of another study, or not a study's."""
-    meta = _read_json(out / STUDY_FILE) if out.is_dir() else None
-    if meta is None:
-        if out.is_dir() and any(out.iterdir()):
-            raise ConfigError(f"{out}: not a study run folder (no {STUDY_FILE}); pass another "
-                              "--out or move it away")
-        out.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(out / STUDY_FILE, {"study_format": STUDY_FORMAT, "study": study.name,
-                                             "budget": study.budget, "xembody": __version__,
-                                             "created": _now()})
-        return
-    if meta.get("study_format") != STUDY_FORMAT:
-        raise ConfigError(f"{out}: a run folder of study format {meta.get('study_format')!r} "
-                          f"(xembody {meta.get('xembody', '?')}); this xembody writes format "
-                          f"{STUDY_FORMAT} and does not continue it. Move it away or pass "
-                          "another --out; nothing in it was changed")
-    if meta.get("study") != study.name:
-        raise ConfigError(f"{out}: the run folder of study {meta.get('study')!r}, not "
-                          f"{study.name!r}; pass another --out")
-
-
-@contextlib.contextmanager
-def _locked(out: Path):
-    """One runner per run folder (an advisory lock, released when the process ends)."""
-    with open(out / ".lock", "a+") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            raise ConfigError(f"{out}: a study runner is at work in this folder already "
-                              f"(pid {f.read().strip() or '?'}); wait for it or stop it") from None
-        f.seek(0)
-        f.truncate()
-        f.write(str(os.getpid()))
-        f.flush()
-        yield
+from xembody.studies.config import STUDY_FORMAT, StudyConfig
+from xembody.studies.parts import Arm
+from xembody.studies.recordings import record
+from xembody.studies.run_folder import (
+    ARM_FILE,
+    DONE_FILE,
+    StudyLog,
+    clock,
+    default_data_dir,
+    fingerprint,
+    finite,
+    locked,
+    now,
+    open_run_folder,
+    read_json,
+    retire,
+)
 
 
 class Terminated(KeyboardInterrupt):
@@ -181,54 +73,6 @@ def _terminate_as_interrupt():
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-# ----------------------------------------------------------------------------- recording
-def recording_folder(data_dir: Path, r: Recording) -> Path:
-    """The cache folder of one recording spec (its name aside: two studies calling the same
-    recording differently share it)."""
-    from xembody.sim.navigation.record import RECORDING_FORMAT
-    from xembody.sim.navigation.scenes import WORLD_VERSION
-
-    spec = {k: v for k, v in to_dict(r).items() if k != "name"}
-    key = fingerprint({"recording": spec, "world": WORLD_VERSION, "format": RECORDING_FORMAT})
-    return data_dir / f"sim_{r.embodiment}_{r.task}-{key}"
-
-
-def record(r: Recording, data_dir: Path, workers: int, log: StudyLog,
-           progress: bool) -> Path:
-    """The dataset folder of ``r``, recorded into the cache unless it is there already."""
-    folder = recording_folder(data_dir, r)
-    done = _read_json(folder / RECORDING_FILE)
-    if done is not None:
-        return folder / done["path"]
-    log(f"recording {r.name}: {r.episodes} episodes of {r.embodiment} {r.task} at "
-        f"{r.image_size} px into {folder}")
-    t0 = time.perf_counter()
-    size = (r.image_size, r.image_size)
-    common = {"workers": workers, "seed_start": r.seed_start, "image_size": size,
-              "randomize": r.randomize, "overwrite": True, "progress": progress}
-    if r.kind == "arm":
-        from xembody.sim.record import record_dataset
-
-        path = record_dataset(r.embodiment, r.task, r.episodes, folder, **common)
-    elif r.kind == "car":
-        from xembody.sim.navigation.record import record_bdd100k_dataset
-
-        path = record_bdd100k_dataset(r.episodes, folder, embodiment=r.embodiment, scene=r.task,
-                                      gps_rate_hz=r.gps_rate_hz, **common)
-    else:
-        from xembody.sim.navigation.record import record_gnm_dataset
-
-        path = record_gnm_dataset(r.embodiment, r.task, r.episodes, folder,
-                                  excursion_rate=r.excursion_rate, redraw_rate=r.redraw_rate,
-                                  runs_per_route=r.runs_per_route, **common)
-    seconds = time.perf_counter() - t0
-    write_json_atomic(folder / RECORDING_FILE, {"recording": to_dict(r), "path":
-                                                str(Path(path).relative_to(folder)),
-                                                "seconds": round(seconds, 1), "finished": _now()})
-    log(f"recorded {r.name} in {_clock(seconds)}")
-    return Path(path)
 
 
 # ---------------------------------------------------------------------------- arm states
@@ -273,7 +117,7 @@ def plan(study: StudyConfig, out: Path) -> list[ArmState]:
         material, eval_material = study.arm_material(arm), study.eval_material(arm)
         s = ArmState(i, arm, out / "arms" / arm.slug, material, fingerprint(material),
                      eval_material, fingerprint(eval_material))
-        done, saved = _read_json(s.folder / DONE_FILE), _read_json(s.folder / ARM_FILE)
+        done, saved = read_json(s.folder / DONE_FILE), read_json(s.folder / ARM_FILE)
         same = saved is not None and saved.get("fingerprint") == s.fingerprint
         if done is not None and done.get("fingerprint") == s.fingerprint and same:
             s.done = done
@@ -294,7 +138,7 @@ def finished_arms(study: StudyConfig, out: Path) -> tuple[list[str], list[str]]:
     (from the done.json files; nothing is opened beyond them)."""
     done, changed = [], []
     for arm in study.arms:
-        record = _read_json(out / "arms" / arm.slug / DONE_FILE)
+        record = read_json(out / "arms" / arm.slug / DONE_FILE)
         if record is not None:
             same = record.get("fingerprint") == fingerprint(study.arm_material(arm))
             (done if same else changed).append(arm.name)
@@ -313,17 +157,6 @@ def _refusal(study: StudyConfig, out: Path, changed: list[ArmState]) -> str:
     return "\n".join(lines)
 
 
-def _retire(path: Path, out: Path, label: str) -> Path:
-    """Move ``path`` to ``out/retired/<label>-<time>`` (never over an earlier one)."""
-    base = out / "retired" / f"{label}-{datetime.now():%Y%m%d-%H%M%S}"
-    target, n = base, 1
-    while target.exists():
-        target, n = base.with_name(f"{base.name}-{n}"), n + 1
-    target.parent.mkdir(parents=True, exist_ok=True)
-    os.rename(path, target)
-    return target
-
-
 # --------------------------------------------------------------------------------- run
 def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
               retrain_changed: bool = False, workers: int | None = None,
@@ -340,7 +173,7 @@ def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(out)
     workers = workers or study.workers
     open_run_folder(study, out)
-    with _locked(out), _terminate_as_interrupt():
+    with locked(out), _terminate_as_interrupt():
         log = StudyLog(out / "study.log", echo)
         states = plan(study, out)
         changed = [s for s in states if s.status == "changed"]
@@ -354,7 +187,7 @@ def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
             f"{len(states)} arms, {len(states) - len(todo)} done, {len(todo)} to run; "
             f"output {out}")
         for s in changed:
-            where = _retire(s.folder, out, s.arm.slug)
+            where = retire(s.folder, out, s.arm.slug)
             log(f"arm {s.arm.name!r}: trained under another config ({'; '.join(s.changes[:4])}"
                 f"); moved to {where}, training it again")
             s.status, s.done = "train", None
@@ -380,7 +213,7 @@ def run_study(study: StudyConfig, out: Path, *, data_dir: Path | None = None,
             write_results(study, out, states)
         results = write_results(study, out, states)
         log(f"study {study.name}: {len(states)} arms done, this run took "
-            f"{_clock(time.perf_counter() - t_study)}; {out / 'results.md'}")
+            f"{clock(time.perf_counter() - t_study)}; {out / 'results.md'}")
         return results
 
 
@@ -405,14 +238,14 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
     head = f"arm {s.index + 1}/{total} {s.arm.name!r}"
 
     def stage(text: str) -> None:
-        log(f"{head}: {text} [elapsed {_clock(time.perf_counter() - t_arm)}]")
+        log(f"{head}: {text} [elapsed {clock(time.perf_counter() - t_arm)}]")
 
     folder, run = s.folder, s.folder / "run"
     folder.mkdir(parents=True, exist_ok=True)
-    saved = _read_json(folder / ARM_FILE) or {}
+    saved = read_json(folder / ARM_FILE) or {}
     if saved.get("fingerprint") != s.fingerprint:
         saved = {"arm": s.arm.name, "fingerprint": s.fingerprint, "material": s.material,
-                 "created": _now(), "sessions": []}
+                 "created": now(), "sessions": []}
         write_json_atomic(folder / ARM_FILE, saved)
     steps = s.material["train"]["steps"]
     if s.status == "train":
@@ -429,10 +262,10 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
             trained = train(config, resume=reached is not None, progress=progress)
             seconds = time.perf_counter() - t0
             saved["sessions"].append({"from_step": reached or 0, "to_step": trained["step"],
-                                      "seconds": round(seconds, 1), "finished": _now(),
-                                      "metrics": _finite(trained["metrics"])})
+                                      "seconds": round(seconds, 1), "finished": now(),
+                                      "metrics": finite(trained["metrics"])})
             write_json_atomic(folder / ARM_FILE, saved)
-            stage(f"trained to step {trained['step']} in {_clock(seconds)}")
+            stage(f"trained to step {trained['step']} in {clock(seconds)}")
     checkpoint = ckpt.resolve(run / "checkpoints" / "last")
     if s.done is not None:  # trained; its evaluation changed
         kept = _retire_evaluation(folder, out, s.arm.slug)
@@ -461,14 +294,14 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
     eval_seconds = time.perf_counter() - t0
     sessions = saved.get("sessions", [])
     done = {"arm": s.arm.name, "fingerprint": s.fingerprint,
-            "eval_fingerprint": s.eval_fingerprint, "finished": _now(),
+            "eval_fingerprint": s.eval_fingerprint, "finished": now(),
             "checkpoint": str(checkpoint.relative_to(out.resolve()))
             if checkpoint.is_relative_to(out.resolve()) else str(checkpoint),
             "steps": steps, "train_minutes": round(sum(x["seconds"] for x in sessions) / 60, 2),
             "eval_minutes": round(eval_seconds / 60, 2),
             "train_metrics": sessions[-1]["metrics"] if sessions else {},
-            "tasks": _finite(_relative_files(result["tasks"], out)),
-            "embedding": _finite(embedding)}
+            "tasks": finite(_relative_files(result["tasks"], out)),
+            "embedding": finite(embedding)}
     write_json_atomic(folder / DONE_FILE, done)
     rates = ", ".join(f"{k} {100 * t['success_rate']:.0f}%" for k, t in done["tasks"].items())
     stage(f"done: {rates}")
@@ -501,7 +334,7 @@ def _retire_evaluation(folder: Path, out: Path, slug: str) -> Path:
     for name in ("eval", DONE_FILE):
         if (folder / name).exists():
             os.rename(folder / name, staging / name)
-    return _retire(staging, out, f"{slug}-eval")
+    return retire(staging, out, f"{slug}-eval")
 
 
 def _relative_files(tasks: dict, out: Path) -> dict:
@@ -553,7 +386,7 @@ def write_results(study: StudyConfig, out: Path, states: list[ArmState]) -> dict
     first = study.eval.seed_start
     results = {"study_format": STUDY_FORMAT, "study": study.name, "title": study.title,
                "reproduces": study.reproduces, "budget": study.budget, "xembody": __version__,
-               "written": _now(),
+               "written": now(),
                "eval": {"tasks": [t.key for t in study.eval.task_list()],
                         "episodes": study.eval.episodes,
                         "seeds": [first, first + study.eval.episodes - 1],
