@@ -4,11 +4,11 @@ In one process per preset, on the same freshly initialized U-Net, the same z and
 noisy chunk, interleaved in rounds (rotated order, so load from other processes hits every
 route alike):
 
-- ``plan``: :class:`~xembody.models.unet.UnetPlan`, the GEMM route that ``predict`` used
+- ``plan``: :class:`~xembody.models.unet_inference.UnetPlan`, the GEMM route that ``predict`` used
   before the workspace (every conv one GEMM; new tensors for every layer);
-- ``workspace``: :meth:`~xembody.models.unet.ConditionalUnet1D.workspace`, what ``predict``
+- ``workspace``: :func:`~xembody.models.unet_inference.workspace`, what ``predict``
   runs now (the same GEMMs into preallocated buffers, layers in place);
-- ``compiled plan``: the plan's :class:`~xembody.models.unet.UnetGemms` through
+- ``compiled plan``: the plan's :class:`~xembody.models.unet_inference.UnetGemms` through
   ``torch.compile`` (inductor, weights frozen as constants, C++ wrapper), compiled before
   timing (the compile time is reported), with ``--compile``.
 
@@ -44,7 +44,7 @@ class _Gemms(nn.Module):
         self.unet = unet
 
     def forward(self, sample, scale1s, shifts):
-        from xembody.models.unet import UnetGemms
+        from xembody.models.unet_inference import UnetGemms
 
         return UnetGemms(self.unet)(sample, scale1s, shifts)
 
@@ -52,6 +52,7 @@ class _Gemms(nn.Module):
 def run(preset: str, rounds: int, per_round: int, compile_too: bool) -> list[dict]:
     from xembody.models.config import get_preset
     from xembody.models.policy_model import PolicyModel
+    from xembody.models.unet_inference import UnetPlan, workspace
 
     torch.manual_seed(0)
     model = PolicyModel(get_preset(preset)).eval()
@@ -61,8 +62,8 @@ def run(preset: str, rounds: int, per_round: int, compile_too: bool) -> list[dic
     x = torch.randn(1, head.chunk, head.action_dim)
     i = len(timesteps) // 2
     rows = []
-    with torch.inference_mode(), unet.workspace(z, 1, timesteps, head.chunk) as ws:
-        plan = unet.plan(unet.condition(z), timesteps)
+    with torch.inference_mode(), workspace(unet, z, 1, timesteps, head.chunk) as ws:
+        plan = UnetPlan(unet, unet.condition(z), timesteps)
         routes = {"plan": lambda: plan(x, i), "workspace": lambda: ws(x, i)}
         compile_s = None
         if compile_too:

@@ -7,6 +7,8 @@ Measured differences are ~1e-6 (float32 GEMMs summing in another order); toleran
 from __future__ import annotations
 
 import copy
+import gc
+import weakref
 
 import pytest
 import torch
@@ -15,6 +17,7 @@ from xembody.models.config import get_preset
 from xembody.models.encoders import ImageEncoder, prepare_for_inference
 from xembody.models.policy_model import PolicyModel
 from xembody.models.unet import ConditionalUnet1D
+from xembody.models.unet_inference import UnetPlan, cached_workspaces, workspace
 
 ATOL = 1e-5
 
@@ -59,7 +62,7 @@ def test_unet_plan_equals_forward_at_every_step(chunk, dims, kernel, film_scale,
     unet = _perturbed_unet(dims, kernel, film_scale)
     cond = unet.condition(torch.randn(rows, 12))
     timesteps = torch.arange(9, -1, -1)
-    plan = unet.plan(cond, timesteps)
+    plan = UnetPlan(unet, cond, timesteps)
     x = torch.randn(rows, chunk, 7)
     with torch.no_grad():
         for i, t in enumerate(timesteps):
@@ -84,7 +87,7 @@ def test_denoiser_workspace_equals_forward_at_every_step(chunk, dims, kernel, fi
     with getattr(torch, mode)():
         cond = unet.condition(z).repeat_interleave(repeats)
         for call in range(2):  # the second call reuses the cached workspace
-            with unet.workspace(z, repeats, timesteps, chunk) as ws:
+            with workspace(unet, z, repeats, timesteps, chunk) as ws:
                 for i, t in enumerate(timesteps):
                     want = unet(x, t, cond)
                     got = ws(x, i)
@@ -101,7 +104,7 @@ def test_denoiser_workspace_follows_weight_changes():
     z, x, timesteps = torch.randn(2, 12), torch.randn(2, 8, 7), torch.arange(9, -1, -1)
 
     def both():
-        with torch.no_grad(), unet.workspace(z, 1, timesteps, 8) as ws:
+        with torch.no_grad(), workspace(unet, z, 1, timesteps, 8) as ws:
             return ws(x, 4), unet(x, timesteps[4], z)
 
     before, _ = both()
@@ -127,13 +130,25 @@ def test_denoiser_workspace_follows_weight_changes():
 def test_denoiser_workspace_refuses_autograd_and_is_not_copied():
     unet = _perturbed_unet((16, 32), 3, True)
     z, timesteps = torch.randn(1, 12), torch.arange(9, -1, -1)
-    with pytest.raises(RuntimeError, match="autograd"), unet.workspace(z, 1, timesteps, 8):
+    with pytest.raises(RuntimeError, match="autograd"), workspace(unet, z, 1, timesteps, 8):
         pass
-    with torch.no_grad(), unet.workspace(z, 1, timesteps, 8):
+    with torch.no_grad(), workspace(unet, z, 1, timesteps, 8):
         pass
-    assert unet._workspaces
-    assert not copy.deepcopy(unet)._workspaces
+    assert cached_workspaces(unet)
+    assert not cached_workspaces(copy.deepcopy(unet))
     assert unet.state_dict().keys() == copy.deepcopy(unet).state_dict().keys()
+
+
+def test_denoiser_workspace_cache_does_not_keep_the_unet_alive():
+    # The cache is keyed weakly by the U-Net and holds no reference back to it.
+    unet = _perturbed_unet((16, 32), 3, True)
+    with torch.no_grad(), workspace(unet, torch.randn(1, 12), 1, torch.arange(9, -1, -1), 8):
+        pass
+    assert cached_workspaces(unet)
+    gone = weakref.ref(unet)
+    del unet
+    gc.collect()
+    assert gone() is None
 
 
 @pytest.mark.parametrize("preset,prediction", [("cpu-tiny", "epsilon"), ("cpu-small", "epsilon"),

@@ -9,8 +9,9 @@ Sampling runs the scheduler's arithmetic itself: :class:`DDPMStep` reads every c
 of ``DDPMScheduler.step`` from the scheduler once and applies the same float32 operations in
 the same order, drawing the same noise from the generator at the same point, so it returns
 what ``scheduler.step`` returns (bit for bit on CPU, tested) without its per-call Python cost.
-The denoiser calls go through :meth:`ConditionalUnet1D.workspace` without autograd, else
-:meth:`ConditionalUnet1D.plan`. ``sample(..., impl="reference")`` keeps the original loop
+The denoiser calls go through :func:`~xembody.models.unet_inference.workspace` without
+autograd, else :class:`~xembody.models.unet_inference.UnetPlan`. ``sample(...,
+impl="reference")`` keeps the original loop
 (``unet.forward`` + ``scheduler.step``) for tests and benchmarks.
 """
 
@@ -24,6 +25,7 @@ from diffusers import DDPMScheduler
 from torch import nn
 
 from xembody.models.unet import ConditionalUnet1D
+from xembody.models.unet_inference import UnetPlan, workspace, workspace_applies
 
 
 @dataclass(frozen=True)
@@ -169,9 +171,10 @@ class DiffusionHead(nn.Module):
         ``generator`` in the same order by every ``impl`` (the initial [B*S, K, A], then one
         draw per step t > 0), so all three return the same actions within float rounding:
 
-        - ``fast``: :class:`DDPMStep` with :meth:`ConditionalUnet1D.workspace` (preallocated
-          buffers, in-place layers) when autograd and autocast are off, else with
-          :meth:`ConditionalUnet1D.plan` (FiLM of all steps at once, GEMM convs);
+        - ``fast``: :class:`DDPMStep` with :func:`~xembody.models.unet_inference.workspace`
+          (preallocated buffers, in-place layers) when autograd and autocast are off, else
+          with :class:`~xembody.models.unet_inference.UnetPlan` (FiLM of all steps at once,
+          GEMM convs);
         - ``unet-plan``: the plan with ``scheduler.step`` (an ablation);
         - ``reference``: ``unet.forward`` with the conditioning computed once, and
           ``scheduler.step``: the original loop.
@@ -182,8 +185,8 @@ class DiffusionHead(nn.Module):
         x = torch.randn((b * num_samples, self.chunk, self.action_dim), generator=generator,
                         device=z.device, dtype=z.dtype)
         timesteps = self.scheduler.timesteps
-        if impl == "fast" and self.unet.workspace_applies(z):
-            with self.unet.workspace(z, num_samples, self.timestep_ints, self.chunk) as denoise:
+        if impl == "fast" and workspace_applies(self.unet, z):
+            with workspace(self.unet, z, num_samples, self.timestep_ints, self.chunk) as denoise:
                 for i, step in enumerate(self.ddpm_steps):
                     x = step(denoise(x, i), x, generator)
             return x.view(b, num_samples, self.chunk, self.action_dim)
@@ -193,7 +196,7 @@ class DiffusionHead(nn.Module):
                 eps = self.unet(x, t, cond)
                 x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
         else:
-            plan = self.unet.plan(cond, timesteps)
+            plan = UnetPlan(self.unet, cond, timesteps)
             for i, (t, step) in enumerate(zip(timesteps, self.ddpm_steps)):
                 eps = plan(x, i)
                 if impl == "fast":
