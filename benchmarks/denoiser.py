@@ -6,7 +6,7 @@ route alike):
 
 - ``plan``: :class:`~xembody.models.unet_inference.UnetPlan`, the GEMM route that ``predict`` used
   before the workspace (every conv one GEMM; new tensors for every layer);
-- ``workspace``: :func:`~xembody.models.unet_inference.workspace`, what ``predict``
+- ``workspace``: :func:`~xembody.models.unet_workspace.workspace`, what ``predict``
   runs now (the same GEMMs into preallocated buffers, layers in place);
 - ``compiled plan``: the plan's :class:`~xembody.models.unet_inference.UnetGemms` through
   ``torch.compile`` (inductor, weights frozen as constants, C++ wrapper), compiled before
@@ -52,7 +52,8 @@ class _Gemms(nn.Module):
 def run(preset: str, rounds: int, per_round: int, compile_too: bool) -> list[dict]:
     from xembody.models.config import get_preset
     from xembody.models.policy_model import PolicyModel
-    from xembody.models.unet_inference import UnetPlan, workspace
+    from xembody.models.unet_inference import UnetPlan
+    from xembody.models.unet_workspace import workspace
 
     torch.manual_seed(0)
     model = PolicyModel(get_preset(preset)).eval()

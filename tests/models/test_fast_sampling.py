@@ -17,7 +17,8 @@ from xembody.models.config import get_preset
 from xembody.models.encoders import ImageEncoder, prepare_for_inference
 from xembody.models.policy_model import PolicyModel
 from xembody.models.unet import ConditionalUnet1D
-from xembody.models.unet_inference import UnetPlan, cached_workspaces, workspace
+from xembody.models.unet_inference import UnetPlan
+from xembody.models.unet_workspace import cached_workspaces, workspace
 
 ATOL = 1e-5
 

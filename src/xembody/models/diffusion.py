@@ -9,7 +9,7 @@ Sampling runs the scheduler's arithmetic itself: :class:`DDPMStep` reads every c
 of ``DDPMScheduler.step`` from the scheduler once and applies the same float32 operations in
 the same order, drawing the same noise from the generator at the same point, so it returns
 what ``scheduler.step`` returns (bit for bit on CPU, tested) without its per-call Python cost.
-The denoiser calls go through :func:`~xembody.models.unet_inference.workspace` without
+The denoiser calls go through :func:`~xembody.models.unet_workspace.workspace` without
 autograd, else :class:`~xembody.models.unet_inference.UnetPlan`. ``sample(...,
 impl="reference")`` keeps the original loop
 (``unet.forward`` + ``scheduler.step``) for tests and benchmarks.
@@ -25,7 +25,8 @@ from diffusers import DDPMScheduler
 from torch import nn
 
 from xembody.models.unet import ConditionalUnet1D
-from xembody.models.unet_inference import UnetPlan, workspace, workspace_applies
+from xembody.models.unet_inference import UnetPlan
+from xembody.models.unet_workspace import workspace, workspace_applies
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,7 @@ class DiffusionHead(nn.Module):
         ``generator`` in the same order by every ``impl`` (the initial [B*S, K, A], then one
         draw per step t > 0), so all three return the same actions within float rounding:
 
-        - ``fast``: :class:`DDPMStep` with :func:`~xembody.models.unet_inference.workspace`
+        - ``fast``: :class:`DDPMStep` with :func:`~xembody.models.unet_workspace.workspace`
           (preallocated buffers, in-place layers) when autograd and autocast are off, else
           with :class:`~xembody.models.unet_inference.UnetPlan` (FiLM of all steps at once,
           GEMM convs);

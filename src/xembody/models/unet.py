@@ -7,8 +7,9 @@ Residual blocks of two Conv1d + GroupNorm + Mish layers, FiLM-conditioned on the
 denoising loop reuses it for every step.
 
 These are the trainable modules; training runs :meth:`ConditionalUnet1D.forward`. The
-inference routes through the same weights (every conv one GEMM, and the preallocated
-workspace the sampler uses without autograd) are in :mod:`xembody.models.unet_inference`.
+inference routes through the same weights are in :mod:`xembody.models.unet_inference` (every
+conv one GEMM) and :mod:`xembody.models.unet_workspace` (the same GEMMs on preallocated
+buffers, what the sampler runs without autograd).
 """
 
 from __future__ import annotations
