@@ -94,6 +94,11 @@ def register(subparsers) -> None:
                         "(DART-style; default 0); each step of a drift is flagged in "
                         "traj_data.pkl's 'drift', and training learns the steering back, not "
                         "the drift (sampling.imitate_drift)")
+    p.add_argument("--sidesteps", type=float, default=0.0, metavar="SHARE",
+                   help="GNM robots only: this share of the excursions (0-1) are sidesteps: "
+                        "the turn is held, then undone by as long a turn the other way, so the "
+                        "robot ends beside its path facing along it and the steering back "
+                        "shows recovery from an offset alone (default 0; needs --excursions)")
     p.add_argument("--redraws", type=_non_negative, default=0.0, metavar="PER_SECOND",
                    help="GNM robots only: the lights and the camera jitter are drawn anew this "
                         "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
@@ -211,7 +216,7 @@ def cmd_record(args) -> int:
 def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
-                        ("--route-spread", args.route_spread)):
+                        ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
 
@@ -249,7 +254,8 @@ def _record_mobile(args):
             raise ValueError("--route-spread: spreads the later runs of a route; needs "
                              "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
-                 "runs_per_route": args.runs_per_route, "route_spread": args.route_spread}
+                 "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
+                 "sidestep_share": args.sidesteps}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

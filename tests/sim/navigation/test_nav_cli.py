@@ -36,16 +36,19 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     args = ["sim", "record", "--task", "trail", "--episodes", "2", "--image-size", "24"]
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "steady")]) == 0
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "drift"),
-                 "--excursions", "1.0"]) == 0
+                 "--excursions", "1.0", "--sidesteps", "0.5"]) == 0
     info = json.loads((tmp_path / "drift" / "sim_jackal_trail" / "sim_info.json").read_text())
-    assert info["excursion_rate"] == 1.0
+    assert info["excursion_rate"] == 1.0 and info["sidestep_share"] == 0.5
     steady, drift = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "drift"))
-    # the same seeds and routes, driven another way
-    one, two = (r.read(r.splits()["train"][0]).steps["position"] for r in (steady, drift))
+    # the same seeds and routes, driven another way (a seed whose run failed is not written)
+    refs = [{ref.episode_id: ref for ref in r.splits()["train"]} for r in (steady, drift)]
+    both = sorted(set(refs[0]) & set(refs[1]))
+    assert both
+    one, two = (r.read(ids[both[0]]).steps["position"] for r, ids in zip((steady, drift), refs))
     assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
     for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
                                     ("car", "road", "not the car")):
-        for flag in ("--excursions", "--redraws"):
+        for flag in ("--excursions", "--redraws", "--sidesteps"):
             assert main(["sim", "record", "--embodiment", embodiment, "--task", task,
                          "--episodes", "1", "--out", str(tmp_path / "bad"), flag, "0.2"]) == 2
             err = capsys.readouterr().err
@@ -53,6 +56,9 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([*args, "--embodiment", "jackal", "--out", str(tmp_path), "--excursions", "-1"])
     assert "--excursions: expected a number >= 0" in capsys.readouterr().err
+    assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "bad"),
+                 "--sidesteps", "0.5"]) == 2  # a share of no excursions
+    assert "sidestep_share: a share of the excursions" in capsys.readouterr().err
 
 
 def test_cli_records_redraws_the_same_drive_under_changing_looks(tmp_path):

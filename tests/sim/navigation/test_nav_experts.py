@@ -84,3 +84,45 @@ def test_the_expert_flags_exactly_the_held_turns_of_its_excursions():
     assert 0 < flags.sum() < len(flags)
     # a held turn is 30-60% of the yaw-rate limit; the expert's own steering is what is left
     assert np.all((yaw_rates[flags] >= 0.3 - 1e-9) & (yaw_rates[flags] <= 0.6 + 1e-9))
+
+
+def _excursions(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last + 1) step of every run of True in ``flags``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(int), [0]])))
+    return list(zip(edges[0::2], edges[1::2]))
+
+
+def test_a_sidestep_ends_beside_the_path_facing_along_it():
+    env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
+    try:
+        shapes = {}
+        for share in (0.0, 1.0):
+            turned, aside = [], []
+            for seed in range(4):
+                env.reset(seed=seed)
+                expert = env.make_expert(excursion_rate=0.5, sidestep_share=share)
+                flags, poses, rates = [], [env.pose()], []
+                while not expert.done and env.steps < env.max_steps:
+                    forward, lateral, yaw_rate = expert.command()
+                    flags.append(expert.drifting)
+                    rates.append(yaw_rate)
+                    env.step(expert.robot.raw_action(forward, yaw_rate, lateral))
+                    poses.append(env.pose())
+                poses, rates = np.array(poses), np.array(rates)
+                for first, end in _excursions(np.array(flags)):
+                    if end == len(flags):  # cut short by the episode's step limit
+                        continue
+                    # the yaw the held turns commanded, net, and how far they took the robot
+                    turned.append(abs(rates[first:end].sum()) / env.control_rate_hz)
+                    aside.append(np.linalg.norm(env.path - poses[end, :2], axis=1).min())
+            shapes[share] = np.array(turned), np.array(aside)
+        with pytest.raises(ValueError, match="sidestep_share: must be in"):
+            env.make_expert(excursion_rate=0.5, sidestep_share=1.5)
+    finally:
+        env.close()
+    turns, sidesteps = shapes[0.0], shapes[1.0]
+    assert len(turns[0]) >= 4 and len(sidesteps[0]) >= 4
+    # a held turn ends turned by 0.1-1.4 rad; a sidestep's second half undoes its first
+    assert np.median(turns[0]) > 0.2 and np.all(sidesteps[0] < 1e-6)
+    # ... and leaves the robot beside the path (ended by the path's end or a wall: not all)
+    assert np.median(sidesteps[1]) > 0.05

@@ -17,7 +17,10 @@ Optional excursions (``excursion_rate``) make recovery data, the idea of DART (L
 pursuit then steers back. A policy trained only on a driver who never leaves the path has never
 seen the view from beside it, and that is where its own small errors take it. The drift is in
 the data as driven (GNM labels are the poses that followed), like the swerves of real
-teleoperation.
+teleoperation. A held turn leaves the robot both turned and beside the path, always together,
+so a share of the excursions (``sidestep_share``) are sidesteps instead: the turn is held and
+then undone by as long a turn the other way, which leaves the robot beside the path but
+facing along it, and the steering back from there is recovery from an offset alone.
 """
 
 from __future__ import annotations
@@ -45,15 +48,21 @@ class PathFollower:
             the robot's goal radius).
         excursion_rate: excursions per second of driving (Poisson; 0: none). Each holds a yaw
             rate of 30-60% of the robot's limit, either way, for 0.5-1.5 s (module docstring).
+        sidestep_share: the share of excursions that are sidesteps: the held turn (0.5-1 s),
+            then the opposite turn as long, so the robot ends beside the path facing along it
+            (0, the default, draws nothing extra: recordings without it stay as they were).
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
     """
 
     def __init__(self, env, path: np.ndarray, rng: np.random.Generator, *,
                  speed: float | None = None, noise: float = 1.0,
-                 stop_distance: float | None = None, excursion_rate: float = 0.0):
+                 stop_distance: float | None = None, excursion_rate: float = 0.0,
+                 sidestep_share: float = 0.0):
         if excursion_rate < 0:
             raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
+        if not 0.0 <= sidestep_share <= 1.0:
+            raise ValueError(f"sidestep_share: must be in [0, 1], got {sidestep_share}")
         robot = env.robot
         self.env = env
         self.robot = robot
@@ -71,7 +80,9 @@ class PathFollower:
         self.done = len(self.path) < 2
         self._ou = np.zeros(3)
         self.excursion_rate = excursion_rate
-        self._excursion = (0, 0.0)  # (control steps left, yaw rate rad/s)
+        self.sidestep_share = sidestep_share
+        # (control steps left, yaw rate rad/s, steps left when the yaw rate flips: -1 = never)
+        self._excursion = (0, 0.0, -1)
         self.drifting = False  # the last command was an excursion's held turn
 
     def _speed_profile(self) -> np.ndarray:
@@ -152,15 +163,21 @@ class PathFollower:
         they were."""
         if self.excursion_rate <= 0:
             return None
-        steps, yaw_rate = self._excursion
+        steps, yaw_rate, flip = self._excursion
         if (steps == 0 and path_left_m > 3.0 * self.speed
                 and self.rng.random() < self.excursion_rate * self.dt):
             steps = max(1, int(round(self.rng.uniform(0.5, 1.5) / self.dt)))
             yaw_rate = float(self.rng.choice([-1.0, 1.0]) * self.rng.uniform(0.3, 0.6)
                              * self.robot.max_angular)
+            flip = -1
+            if self.sidestep_share > 0 and self.rng.random() < self.sidestep_share:
+                half = max(1, int(round(self.rng.uniform(0.5, 1.0) / self.dt)))
+                steps, flip = 2 * half, half
         if steps == 0:
             return None
-        self._excursion = (steps - 1, yaw_rate)
+        if steps == flip:  # a sidestep's second half: undo the turn
+            yaw_rate = -yaw_rate
+        self._excursion = (steps - 1, yaw_rate, flip)
         return yaw_rate
 
     def act(self) -> np.ndarray:
