@@ -48,8 +48,9 @@ class PathFollower:
             the robot's goal radius).
         excursion_rate: excursions per second of driving (Poisson; 0: none). Each holds a yaw
             rate of 30-60% of the robot's limit, either way, for 0.5-1.5 s (module docstring).
-        sidestep_share: the share of excursions that are sidesteps: the held turn (0.5-1 s),
-            then the opposite turn as long, so the robot ends beside the path facing along it
+        sidestep_share: the share of excursions that are sidesteps: a turn at half an
+            excursion's yaw rate held for 1-2 s, then the opposite turn as long, so the robot
+            ends beside the path facing along it
             (0, the default, draws nothing extra: recordings without it stay as they were).
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
@@ -164,15 +165,18 @@ class PathFollower:
         if self.excursion_rate <= 0:
             return None
         steps, yaw_rate, flip = self._excursion
-        if (steps == 0 and path_left_m > 3.0 * self.speed
+        # none starts within 3 s of the path's end, plus a sidestep's longest (4 s)
+        reserve_s = 7.0 if self.sidestep_share > 0 else 3.0
+        if (steps == 0 and path_left_m > reserve_s * self.speed
                 and self.rng.random() < self.excursion_rate * self.dt):
             steps = max(1, int(round(self.rng.uniform(0.5, 1.5) / self.dt)))
             yaw_rate = float(self.rng.choice([-1.0, 1.0]) * self.rng.uniform(0.3, 0.6)
                              * self.robot.max_angular)
             flip = -1
             if self.sidestep_share > 0 and self.rng.random() < self.sidestep_share:
-                half = max(1, int(round(self.rng.uniform(0.5, 1.0) / self.dt)))
-                steps, flip = 2 * half, half
+                # gentler and longer than a turn: ~0.1-0.6 m aside, heading 0.2-0.9 rad at most
+                half = max(1, int(round(self.rng.uniform(1.0, 2.0) / self.dt)))
+                steps, flip, yaw_rate = 2 * half, half, 0.5 * yaw_rate
         if steps == 0:
             return None
         if steps == flip:  # a sidestep's second half: undo the turn
