@@ -33,10 +33,11 @@ train:
       navigation_goal_range: [0, 20]
       navigation_far_goal_prob: 0.2
       navigation_place_goal_prob: 0.5
+      navigation_place_goal_actions: false   # place goals teach the distance only (docs/eval.md, layer 14)
       goal_mask_prob: 0.25
       views: wrist_only
       short_episodes: keep
-      augment: {domains: navigation, goal_shift_px: 4, brightness: 0.3, contrast: 0.35, saturation: 0.2}
+      augment: {domains: navigation, goal_shift_px: 4, goal_shift_scope: distance_only, brightness: 0.3, contrast: 0.35, saturation: 0.2}
 arms:
   - name: GNM + Manip
     datasets: &gnm_manip {sim_widowx_two_object_reach: 1.0, sim_widowx_cluttered_grasp: 1.5,
