@@ -95,6 +95,22 @@ def _patched(owner, name: str, value):
         setattr(owner, name, real)
 
 
+def _without_workspace(sample):
+    """``DiffusionHead.sample`` with the workspace route switched off for its calls only: the
+    fast sampler then runs on the U-Net plan."""
+    from xembody.models import diffusion
+
+    def run(*args, **kwargs):
+        applies = diffusion.workspace_applies
+        diffusion.workspace_applies = lambda z: False
+        try:
+            return sample(*args, **kwargs)
+        finally:
+            diffusion.workspace_applies = applies
+
+    return run
+
+
 def worker(preset: str, side: str, threads: int | None, compile: bool = False,
            frames: str = "rolling") -> None:
     """Serve timing requests on stdin/stdout: ``VARIANT\\tN`` -> a JSON list of N seconds."""
@@ -114,13 +130,9 @@ def worker(preset: str, side: str, threads: int | None, compile: bool = False,
                         frame_tokens=v != "new, no frame tokens")
         if v == "new, reference sampler":
             p.model.sample_actions = functools.partial(p.model.sample_actions, impl="reference")
+        if v == "new, U-Net plan":
+            p.model.action_head.sample = _without_workspace(p.model.action_head.sample)
         policies[v] = p
-    if "new, U-Net plan" in policies:  # the sampler asks per U-Net: no workspace for this one
-        from xembody.models import diffusion
-
-        plan_unet = policies["new, U-Net plan"].model.action_head.unet
-        applies = diffusion.workspace_applies
-        diffusion.workspace_applies = lambda unet, z: unet is not plan_unet and applies(unet, z)
     c = policies[variants[0]].config
     rng = np.random.default_rng(0)
     # A pool of camera frames; every variant walks it on its own (see --frames).

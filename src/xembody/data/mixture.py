@@ -37,6 +37,7 @@ from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 log = logging.getLogger(__name__)
 
 MAX_REDRAWS = 8
+DOMAIN_GROUP = {"manipulation": "manipulation", "navigation": "navigation", "driving": "navigation"}
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,6 @@ class NoiseDraws:
         if self.draws < 1 or self.iters < 1:
             raise ConfigError(f"noise draws: need draws >= 1 and iters >= 1, got {self.draws}, "
                               f"{self.iters}")
-DOMAIN_GROUP = {"manipulation": "manipulation", "navigation": "navigation", "driving": "navigation"}
 
 
 @dataclass

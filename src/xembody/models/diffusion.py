@@ -186,7 +186,7 @@ class DiffusionHead(nn.Module):
         x = torch.randn((b * num_samples, self.chunk, self.action_dim), generator=generator,
                         device=z.device, dtype=z.dtype)
         timesteps = self.scheduler.timesteps
-        if impl == "fast" and workspace_applies(self.unet, z):
+        if impl == "fast" and workspace_applies(z):
             with workspace(self.unet, z, num_samples, self.timestep_ints, self.chunk) as denoise:
                 for i, step in enumerate(self.ddpm_steps):
                     x = step(denoise(x, i), x, generator)

@@ -30,9 +30,8 @@ from xembody.models.unet import ConditionalUnet1D
 from xembody.models.unet_inference import UnetGemms, _BlockGemm, _ConvGemm
 
 
-def workspace_applies(unet: ConditionalUnet1D, z: torch.Tensor) -> bool:
-    """Whether :func:`workspace` may run here: autograd and autocast off. (``unet`` is not
-    consulted; it lets a caller patch this per network, as benchmarks/inference.py does.)"""
+def workspace_applies(z: torch.Tensor) -> bool:
+    """Whether :func:`workspace` may run for z here: autograd and autocast off."""
     return not torch.is_grad_enabled() and not torch.is_autocast_enabled(z.device.type)
 
 
@@ -49,7 +48,7 @@ def workspace(unet: ConditionalUnet1D, z: torch.Tensor, repeats: int,
     time, while ``unet`` lives) and rebuilt when a parameter changed (its version counter or
     storage).
     """
-    if not workspace_applies(unet, z):
+    if not workspace_applies(z):
         raise RuntimeError("workspace: needs autograd and autocast off")
     steps = timesteps if isinstance(timesteps, tuple) else tuple(int(t) for t in timesteps)
     key = (chunk, steps, z.device, z.dtype, torch.is_inference_mode_enabled())

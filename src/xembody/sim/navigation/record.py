@@ -183,9 +183,9 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
                       options: dict | None = None, path_offset: float = 0.0,
                       sidestep_share: float = 0.0) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second,
-    ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``options`` as :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m
-    beside the planned path, see :meth:`~.env.NavigationEnv.make_expert`); its 4 Hz frames
-    and true poses.
+    ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``options`` as
+    :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m beside the planned path, see
+    :meth:`~.env.NavigationEnv.make_expert`); its 4 Hz frames and true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
     "images": uint8 [T, H, W, 3], "drift": bool [T - 1], "episode_metadata": {seed, success,
