@@ -158,3 +158,24 @@ def test_manipulation_chunk_pads_with_last_gripper_in_raw_space():
     np.testing.assert_allclose(chunk[:, 0], [0.2, 0.3, 0, 0], rtol=1e-6)
     np.testing.assert_allclose(chunk[:, 6], [-1, 1, 1, 1])
     np.testing.assert_array_equal(pad, [False, False, True, True])
+
+
+def test_chunk_sideways_sums_each_chunks_labelled_sideways_motion():
+    # the L-shaped drive above: from t=0 (facing east) the chunk ends 2 m to the left
+    pos = np.array([[0, 0], [1, 0], [1, 1], [1, 2]], dtype=np.float64)
+    yaw = np.array([0, np.pi / 2, np.pi / 2, np.pi / 2])
+    aligned = AlignedActions(4, positions=pos, yaw=yaw, spacing=0.5)
+    np.testing.assert_allclose(aligned.chunk_sideways(5), [4.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(aligned.chunk_sideways(2), [2.0, 0.0, 0.0], atol=1e-9)
+    # a random wander with drift marks: the same as summing every chunk, drift cuts included
+    rng = np.random.default_rng(3)
+    n = 40
+    yaw = np.cumsum(rng.normal(0, 0.3, n))
+    pos = np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], -1) * 0.2, axis=0)
+    aligned = AlignedActions(n, positions=pos, yaw=yaw, spacing=0.2, drift=rng.random(n) < 0.15)
+    for imitate in (False, True):
+        reference = [aligned.chunk(t, 6, imitate)[0][:, 1].sum() for t in range(n - 1)]
+        np.testing.assert_allclose(aligned.chunk_sideways(6, imitate), reference, atol=1e-5)
+    assert not np.allclose(aligned.chunk_sideways(6, False), aligned.chunk_sideways(6, True))
+    with pytest.raises(ValueError, match="only navigation"):
+        AlignedActions(3, per_step=np.zeros((3, 7))).chunk_sideways(2)

@@ -204,3 +204,36 @@ def test_one_spec_twice_needs_distinct_names():
     assert mixture.names == ["viola", "viola_again"]
     assert set(mixture.normalization()) == {"viola", "viola_again"}
     assert mixture.indexes[1].stats.dataset == "viola_again"
+
+
+def test_turn_weight_draws_turning_steps_more_often_in_training_only(tmp_path):
+    from xembody.data.formats.gnm import write_gnm_dataset
+
+    # 20 steps straight east, then a left turn through 90 degrees over 10 steps, then north
+    heading = np.concatenate([np.zeros(20), np.linspace(0, np.pi / 2, 10), np.full(20, np.pi / 2)])
+    pos = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], -1) * 0.12, axis=0)
+    frames = np.zeros((len(heading), 24, 32, 3), dtype=np.uint8)
+    runs = {name: (pos, heading, frames) for name in ("a", "b")}
+    write_gnm_dataset(tmp_path, "go_stanford", runs, {"train": ["a"], "test": ["b"]})
+    cfg = from_dict(MixtureConfig, {"datasets": [{"spec": "go_stanford", "weight": 1.0}],
+                                    "data_root": str(tmp_path)})
+    uniform = Mixture(cfg, SAMPLING, use_cache=False)
+    weighted = uniform.with_sampling(navigation_turn_weight=4.0)
+    turning = {t for t in range(len(heading) - 1)
+               if abs(uniform.indexes[0].entries["train"][0].actions.chunk_sideways(4)[t]) > 0.5}
+    assert 8 <= len(turning) <= 20
+
+    def turning_share(mixture, split):
+        return np.mean([int(mixture.sample(i, seed=1, split=split)["t"]) in turning
+                        for i in range(400)])
+
+    base, more = turning_share(uniform, "train"), turning_share(weighted, "train")
+    assert abs(base - len(turning) / (len(heading) - 1)) < 0.08
+    assert more > base + 0.2
+    assert turning_share(weighted, "val") == turning_share(uniform, "val")
+    # the option off leaves the stream untouched
+    again = uniform.with_sampling(navigation_turn_weight=0.0)
+    for i in range(20):
+        assert int(again.sample(i, seed=1)["t"]) == int(uniform.sample(i, seed=1)["t"])
+    with pytest.raises(ConfigError, match="navigation_turn_weight"):
+        uniform.with_sampling(navigation_turn_weight=-1.0)

@@ -258,6 +258,28 @@ class AlignedActions:
             pad[:labelled] = False
         return out, pad
 
+    def chunk_sideways(self, size: int, imitate_drift: bool = False) -> np.ndarray:
+        """Per chunk start t in [0, T-2], the chunk's summed sideways motion (unified dim 1,
+        raw units: waypoint spacings, + left), i.e. ``chunk(t, size)[0][:, SIDEWAYS].sum()``
+        for every t in one pass: float64 [T-1]. Navigation only.
+
+        The labelled deltas of a chunk telescope: their sum is the pose ``t + L`` seen from
+        pose ``t``, where L is the chunk's labelled length (cut at the episode's end and, unless
+        ``imitate_drift``, at the first drift step).
+        """
+        if self.positions is None or self.yaw is None:
+            raise ValueError("chunk_sideways: only navigation actions have waypoints")
+        starts = np.arange(self.length - 1)
+        labelled = np.minimum(size, self.length - 1 - starts)
+        if self.drift is not None and not imitate_drift:
+            # next_drift[t]: the first drift step at or after t (T where there is none)
+            marks = np.where(self.drift[: self.length], np.arange(self.length), self.length)
+            next_drift = np.minimum.accumulate(marks[::-1])[::-1]
+            labelled = np.minimum(labelled, next_drift[starts] - starts)
+        offset = self.positions[starts + labelled] - self.positions[starts]
+        left = -np.sin(self.yaw[starts]) * offset[:, 0] + np.cos(self.yaw[starts]) * offset[:, 1]
+        return left / self.spacing
+
     def all_chunk_actions(self, size: int) -> np.ndarray:
         """Every non-padded action of every chunk the sampler can draw, [N, 7] (for statistics).
 

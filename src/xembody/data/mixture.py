@@ -197,6 +197,7 @@ class Mixture:
         self.weights = mixture_weights(config, [ix.spec for ix in self.indexes],
                                        [ix.num_episodes("train") for ix in self.indexes])
         self._tables = {split: self._step_table(split) for split in ("train", "val")}
+        self._turn_tables = self._turn_table()
 
     def with_sampling(self, **changes) -> Mixture:
         """This mixture (the same opened indexes) cutting samples with ``changes`` to its
@@ -204,6 +205,7 @@ class Mixture:
         other = copy.copy(self)
         other.sampling = dataclasses.replace(self.sampling, **changes)
         other.sampling.validate()
+        other._turn_tables = other._turn_table()
         return other
 
     def use_frame_cache(self, *, build: bool = True, max_bytes: int | None = None,
@@ -251,6 +253,25 @@ class Mixture:
             tables.append(np.cumsum(counts, dtype=np.int64))
         return tables
 
+    def _turn_table(self) -> list[np.ndarray | None]:
+        """Per dataset, cumulative draw weights over the train split's steps (in the order of
+        :meth:`_step_table`) when ``sampling.navigation_turn_weight`` weights its steps, else
+        None (uniform). A step's weight is ``1 + w * |turn| / mean |turn|``, the turn being its
+        chunk label's summed sideways motion (:meth:`~xembody.data.alignment.AlignedActions.chunk_sideways`)."""
+        weight = self.sampling.navigation_turn_weight
+        tables: list[np.ndarray | None] = []
+        for index in self.indexes:
+            entries = index.entries["train"]
+            if weight == 0 or not index.spec.is_navigation or not entries:
+                tables.append(None)
+                continue
+            turns = np.abs(np.concatenate([
+                e.actions.chunk_sideways(self.sampling.chunk_size, self.sampling.imitate_drift)
+                for e in entries]))
+            mean = turns.mean() if turns.size else 0.0
+            tables.append(np.cumsum(1.0 + weight * turns / mean) if mean > 0 else None)
+        return tables
+
     @property
     def names(self) -> list[str]:
         return [ix.name for ix in self.indexes]
@@ -291,7 +312,12 @@ class Mixture:
         weights = self.split_weights(split)
         d = int(rng.choice(len(weights), p=weights))
         table = self._tables[split][d]
-        step = int(rng.integers(table[-1]))
+        turns = self._turn_tables[d] if split == "train" else None
+        if turns is None:
+            step = int(rng.integers(table[-1]))
+        else:  # turn-weighted (sampling.navigation_turn_weight)
+            step = min(int(np.searchsorted(turns, rng.random() * turns[-1], side="right")),
+                       int(table[-1]) - 1)
         e = int(np.searchsorted(table, step, side="right"))
         t = step - (int(table[e - 1]) if e > 0 else 0)
         index = self.indexes[d]

@@ -50,6 +50,13 @@ class SamplingConfig:
             sideways offset the action head must learn to correct (docs/data.md, "Sampling").
         navigation_place_radius: (metres, radians): another run's frame is at the place when
             its pose is within this distance and heading.
+        navigation_turn_weight: w >= 0; the train split of a navigation dataset draws its step t
+            with probability proportional to ``1 + w * |turn_t| / mean |turn|``, turn_t being
+            the summed sideways motion of t's action chunk (0 on a straight, largest in a
+            corner). 0 (the default) draws every step alike, and the sample stream is the one
+            without the option. Why: corners are a small share of a route's steps and the head
+            learns them last (docs/data.md, "Sampling"). It weights by the label, so where the
+            data is ambiguous it also leans the head towards turning.
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
             ``navigation.drift_key``: the simulated expert's excursions) like any other; False
             (the default) pads a chunk from its first drift step on, so that the frames a drift
@@ -77,6 +84,7 @@ class SamplingConfig:
     navigation_place_goal_prob: float = 0.0
     navigation_place_radius: tuple[float, float] = (0.2, 0.3)
     navigation_place_goal_actions: bool = True
+    navigation_turn_weight: float = 0.0
     imitate_drift: bool = False
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
@@ -109,6 +117,9 @@ class SamplingConfig:
                 v > 0 for v in self.navigation_place_radius):
             raise ConfigError(f"navigation_place_radius: need (metres > 0, radians > 0), got "
                               f"{list(self.navigation_place_radius)}")
+        if not self.navigation_turn_weight >= 0.0:
+            raise ConfigError(f"navigation_turn_weight: must be >= 0, got "
+                              f"{self.navigation_turn_weight}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
         if min(self.image_size) < 8:
