@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from xembody import __version__
 from xembody.config import ConfigError, from_dict, load_file, to_dict
 from xembody.data.mixture import DOMAIN_GROUP
 from xembody.studies.parts import (
@@ -227,7 +228,6 @@ class StudyConfig:
         """Everything that determines the trained arm (the runner hashes it): its recordings'
         specs, its mixture, its whole training config (paths and :data:`EXECUTION_FIELDS`
         aside) with the model config it resolves to, the budget and the code version."""
-        from xembody import __version__
         from xembody.sim.navigation.scenes import WORLD_VERSION
 
         config = self.arm_train(arm)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from xembody.config import ConfigError, from_dict
+from xembody.eval.agents import AgentSpec
 from xembody.eval.suites import EVAL_SEED_START, suite_tasks
 from xembody.studies.trees import get_dotted
 
@@ -240,8 +241,6 @@ class Evaluation:
 
     def agent_spec(self, checkpoint: str):
         """The policy agent of ``checkpoint`` with this section's options."""
-        from xembody.eval.agents import AgentSpec
-
         try:
             return from_dict(AgentSpec, {"kind": "policy", "checkpoint": checkpoint,
                                          **self.agent}, "agent")

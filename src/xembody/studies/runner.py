@@ -20,14 +20,19 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import torch
 import yaml
 
 from xembody import __version__
 from xembody.atomic import atomic_path, write_json_atomic
 from xembody.config import ConfigError, to_dict
+from xembody.data.mixture import Mixture, MixtureConfig
+from xembody.eval.embedding import embedding_analysis, probe_sampling
+from xembody.eval.run import evaluate
 from xembody.studies.config import STUDY_FORMAT, StudyConfig
 from xembody.studies.parts import Arm
 from xembody.studies.recordings import record
+from xembody.studies.report import write_report
 from xembody.studies.run_folder import (
     ARM_FILE,
     DONE_FILE,
@@ -42,6 +47,9 @@ from xembody.studies.run_folder import (
     read_json,
     retire,
 )
+from xembody.train import checkpoint as ckpt
+from xembody.train.config import TrainConfig
+from xembody.train.resume import config_changes
 
 
 class Terminated(KeyboardInterrupt):
@@ -95,15 +103,11 @@ class ArmState:
 
 
 def _changes(old: dict, new: dict) -> list[str]:
-    from xembody.train.resume import config_changes
-
     return config_changes(old, new, tuple(sorted(set(old) | set(new))))
 
 
 def _last_step(run: Path) -> int | None:
     """The step of ``run/checkpoints/last``, None when the run has no checkpoint."""
-    from xembody.train import checkpoint as ckpt
-
     last = run / "checkpoints" / "last"
     if not last.exists():
         return None
@@ -231,9 +235,6 @@ def _record_needed(study: StudyConfig, todo: list[ArmState], data_dir: Path, wor
 
 def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict[str, Path],
              workers: int, threads: int | None, log: StudyLog, progress: bool) -> dict:
-    from xembody.train import checkpoint as ckpt
-    from xembody.train.config import TrainConfig
-
     t_arm = time.perf_counter()
     head = f"arm {s.index + 1}/{total} {s.arm.name!r}"
 
@@ -275,10 +276,6 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
     episodes = study.eval.episodes
     stage(f"evaluating {checkpoint.name} on {len(tasks)} task(s) x {episodes} episodes, "
           f"seeds {study.eval.seed_start}-{study.eval.seed_start + episodes - 1}")
-    import torch
-
-    from xembody.eval.run import evaluate
-
     before = torch.get_num_threads()  # one worker evaluates in this process, on one thread
     try:
         result = evaluate(tasks, study.eval.agent_spec(str(checkpoint)), episodes,
@@ -349,9 +346,7 @@ def _relative_files(tasks: dict, out: Path) -> dict:
 
 
 def _embedding(study: StudyConfig, checkpoint: Path, out: Path, paths: dict[str, Path]) -> list:
-    from xembody.data.mixture import Mixture, MixtureConfig
     from xembody.deploy.policy import Policy
-    from xembody.eval.embedding import embedding_analysis, probe_sampling
 
     probe = study.embedding
     recordings = study.recordings
@@ -370,8 +365,6 @@ def _embedding(study: StudyConfig, checkpoint: Path, out: Path, paths: dict[str,
 def write_results(study: StudyConfig, out: Path, states: list[ArmState]) -> dict:
     """``results.json``, ``results.md`` and the plots from the finished arms (the others
     listed as pending)."""
-    from xembody.studies.report import write_report
-
     arms = []
     for s in states:
         if s.status != "done" or s.done is None:

@@ -24,6 +24,7 @@ import torch.distributed as dist
 from torch.optim.swa_utils import AveragedModel
 
 from xembody.config import ConfigError, to_dict
+from xembody.data.frame_cache import FrameCacheError, check_plan
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture, MixtureConfig, NoiseDraws
 from xembody.models.config import ModelConfig
@@ -255,8 +256,6 @@ def prepare_frame_cache(mixture: Mixture, config: TrainConfig, runtime: Runtime,
     """Serve the mixture's frames from the frame cache as ``config.data.frame_cache`` asks
     (rank 0 builds what is missing, the other ranks wait and open it); returns whether every
     frame a sample may need now comes from it. Samples are the same either way."""
-    from xembody.data.frame_cache import FrameCacheError, check_plan
-
     mode = config.data.frame_cache
     if mode is False:
         return False
