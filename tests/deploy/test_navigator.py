@@ -100,6 +100,30 @@ def test_far_node_keeps_the_subgoal_on_the_node(scripted):
     assert step.final_distance is None  # node 5 is outside the radius
 
 
+def test_subgoal_lead_aims_that_many_followed_nodes_beyond_nomads_subgoal(scripted):
+    state = {"pos": 2.0}
+    policy = scripted(distance_fn=route_distance(state))
+    config = NavigatorConfig(dataset="nav", subgoal_lead=1)
+    nav = TopologicalNavigator(policy, make_map(8), config)
+    nav.reset(start_node=2)
+    image = np.zeros((8, 8, 3), np.uint8)
+    step = nav.step(image)
+    assert (step.node, step.subgoal) == (2, 4)  # d(node 2) = 0 < 3: NoMaD's 3, one on
+    assert policy.calls[-1]["goal"][0, 0, 0, 0] == 4  # waypoints are sampled towards node 4
+    state["pos"] = 1.0  # node 2 now reads 2 steps ahead: still close, the subgoal holds
+    assert nav.step(image).subgoal == 4
+    far = TopologicalNavigator(policy, make_map(6), config)
+    policy.distance_fn = lambda obs, goal: np.full(len(goal), 5.0) - (goal[:, 0, 0, 0] == 0)
+    assert far.step(image).subgoal == 1  # d(node 0) = 4 >= 3: NoMaD's node 0, one on
+    state["pos"] = 7.0
+    policy.distance_fn = route_distance(state)
+    end = TopologicalNavigator(policy, make_map(8), NavigatorConfig(dataset="nav", subgoal_lead=3))
+    end.reset(start_node=7)
+    assert end.step(image).subgoal == 7  # never past the final node
+    with pytest.raises(ConfigError, match="subgoal_lead"):
+        NavigatorConfig(dataset="nav", subgoal_lead=-1)
+
+
 def test_goal_reached_needs_consecutive_steps_and_latches(scripted):
     current = {}
     policy = scripted(

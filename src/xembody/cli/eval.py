@@ -42,6 +42,10 @@ def register(subparsers) -> None:
                    help="navigation: follow the first of the 8 sampled waypoint chunks "
                         "(default, NoMaD's) or their mean (steadier while the head's samples "
                         "still scatter)")
+    p.add_argument("--subgoal-lead", type=int, default=0, metavar="NODES",
+                   help="navigation: aim this many followed nodes beyond NoMaD's subgoal "
+                        "(default 0, NoMaD's); for a head that reads the node it stands on as "
+                        "a few steps, so that at a corner the subgoal shows the turn")
     p.add_argument("--oracle", choices=["waypoints", "distances"],
                    help="navigation, with --agent policy: take this output from the true state "
                         "instead of the checkpoint, to see which fails in closed loop: "
@@ -74,6 +78,8 @@ def cmd_eval(args) -> int:
         raise ConfigError(f"--search-ahead: must be >= 1 node, got {args.search_ahead}")
     if not args.close_threshold > 0:
         raise ConfigError(f"--close-threshold: must be > 0 steps, got {args.close_threshold}")
+    if args.subgoal_lead < 0:
+        raise ConfigError(f"--subgoal-lead: must be >= 0 nodes, got {args.subgoal_lead}")
     if args.oracle and args.agent != "policy":
         raise ConfigError(f"--oracle: replaces an output of a policy; --agent {args.agent} "
                           "has no model outputs to replace")
@@ -81,7 +87,7 @@ def cmd_eval(args) -> int:
                      camera=args.camera, node_spacing_s=args.node_spacing,
                      lost_distance=args.lost_distance, search_ahead=args.search_ahead,
                      close_threshold=args.close_threshold, waypoints=args.waypoints,
-                     oracle=args.oracle)
+                     subgoal_lead=args.subgoal_lead, oracle=args.oracle)
     try:
         tasks = select_tasks(suite_tasks(args.suite), args.task)
     except ValueError as exc:

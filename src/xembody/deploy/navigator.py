@@ -31,7 +31,10 @@ The navigator's logic per step (defaults in :class:`NavigatorConfig`):
    predicted distance to the localized node is under ``close_threshold`` (NoMaD: 3 steps). It
    never falls back while the localized node does not move backwards (otherwise the moment
    after passing a node, whose distance then grows, would aim the robot back at it) and it is
-   never more than one node ahead of the localized node.
+   never more than one node ahead of the localized node. ``subgoal_lead`` (ours, 0 = NoMaD)
+   shifts both by that many followed nodes: a head that reads the node it stands on as a few
+   steps keeps aiming at the place it is passing, and at a corner that image says "straight
+   on" (docs/deploy.md).
 4. **Goal reached.** When the final node is a candidate and its predicted distance is under
    ``close_threshold`` on ``goal_patience`` consecutive steps, the navigator reports the goal
    reached and stays so until :meth:`TopologicalNavigator.reset`; no more waypoints are sampled.
@@ -86,6 +89,8 @@ class NavigatorConfig:
         waypoint_index: which waypoint of the chunk to follow, 0 = the first (NoMaD 2).
         waypoints: which chunk to follow, ``first`` (the first sample, NoMaD) or ``mean`` (the
             mean of the ``num_samples`` samples; point 6 of the module docstring).
+        subgoal_lead: followed nodes the subgoal is ahead of NoMaD's (point 3 of the module
+            docstring; 0 = NoMaD's rule).
         switch_margin: steps by which another node must beat the localized one (ours: 1.0).
         switch_patience: consecutive steps it must do so before the node moves (ours: 2).
         goal_patience: consecutive steps the final node must be within ``close_threshold``
@@ -94,7 +99,7 @@ class NavigatorConfig:
             ``lost_patience`` consecutive steps, for the navigator to search the nodes ahead
             (point 5 of the module docstring); None (the default, NoMaD's behaviour) never
             searches. Set it just below what the head reads for far nodes, about the top of
-            its goal range (a value tried: docs/eval.md, "Why the hallway fails", layer 6).
+            its goal range (docs/deploy.md).
         lost_patience: consecutive lost steps before the search (ours: 2).
         search_ahead: followed nodes after the localized one that the lost search covers;
             None searches up to the goal.
@@ -111,6 +116,7 @@ class NavigatorConfig:
     num_samples: int = 8
     waypoint_index: int = 2
     waypoints: str = "first"
+    subgoal_lead: int = 0
     switch_margin: float = 1.0
     switch_patience: int = 2
     goal_patience: int = 3
@@ -125,6 +131,7 @@ class NavigatorConfig:
                   ("close_threshold", self.close_threshold > 0),
                   ("num_samples", self.num_samples >= 1),
                   ("waypoint_index", self.waypoint_index >= 0),
+                  ("subgoal_lead", self.subgoal_lead >= 0),
                   ("switch_margin", self.switch_margin >= 0),
                   ("switch_patience", self.switch_patience >= 1),
                   ("goal_patience", self.goal_patience >= 1),
@@ -271,13 +278,15 @@ class TopologicalNavigator:
             # hysteresis (point 2): the node may move either way
             self._localize(lo, distances)
         candidates = self._nodes[lo:hi + 1]
-        # subgoal (point 3): the localized node, or the next once it reads close
+        # subgoal (point 3): the localized node, or the next once it reads close; both
+        # subgoal_lead nodes on
         node_distance = distances[self._at - lo]
-        target = min(self._at + int(node_distance < cfg.close_threshold), last)
+        lead = self._at + cfg.subgoal_lead
+        target = min(lead + int(node_distance < cfg.close_threshold), last)
         if self._at < previous:  # moved back: the subgoal follows it back
             self._sub = target
-        else:  # never back, never more than one node ahead of the localized node
-            self._sub = min(max(self._sub, target), self._at + 1, last)
+        else:  # never back, never more than one node ahead of the lead node
+            self._sub = min(max(self._sub, target), lead + 1, last)
         # goal (point 4): the final node in the window and close on goal_patience steps in
         # a row; latched until reset()
         final_distance = float(distances[-1]) if hi == last else None

@@ -42,6 +42,8 @@ class AgentSpec:
             (``NavigatorConfig.close_threshold``, NoMaD 3).
         waypoints: ``first`` (NoMaD) or ``mean``: which sampled chunk the robot follows
             (``NavigatorConfig.waypoints``).
+        subgoal_lead: followed nodes the subgoal leads NoMaD's by
+            (``NavigatorConfig.subgoal_lead``; 0 = NoMaD).
         oracle: navigation only, for ``policy``: take this output from the oracle instead of
             the checkpoint, ``waypoints`` (the distance head localizes, the true route drives)
             or ``distances`` (the true pose localizes, the action head drives), to tell which
@@ -62,6 +64,7 @@ class AgentSpec:
     search_ahead: int | None = None
     close_threshold: float = 3.0
     waypoints: str = "first"
+    subgoal_lead: int = 0
     oracle: str | None = None
     device: str = "cpu"
 
@@ -75,7 +78,8 @@ class AgentSpec:
         if self.kind == "policy":
             oracle = f" + oracle {self.oracle}" if self.oracle else ""
             mean = ", mean waypoints" if self.waypoints == "mean" else ""
-            return f"policy ({self.checkpoint}{mean}){oracle}"
+            lead = f", subgoal lead {self.subgoal_lead}" if self.subgoal_lead else ""
+            return f"policy ({self.checkpoint}{mean}{lead}){oracle}"
         return self.kind
 
     @property

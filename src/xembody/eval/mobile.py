@@ -156,7 +156,8 @@ def _parts(robot, spec, topomap, embodiment, seed):
     policy, dataset = _navigation_policy(spec, robot, topomap, embodiment, seed)
     config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s,
                              lost_distance=spec.lost_distance, search_ahead=spec.search_ahead,
-                             close_threshold=spec.close_threshold, waypoints=spec.waypoints)
+                             close_threshold=spec.close_threshold, waypoints=spec.waypoints,
+                             subgoal_lead=spec.subgoal_lead)
     navigator = TopologicalNavigator(policy, topomap, config)
     controller = WaypointController(base_limits(robot.env.robot),
                                     dt=waypoint_dt(config.waypoint_index, topomap.rate_hz))

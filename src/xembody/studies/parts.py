@@ -202,7 +202,7 @@ class Evaluation:
         image_size: rendered images, px (default: the model's).
         agent: options of the policy agent (:class:`~xembody.eval.agents.AgentSpec`:
             ``camera``, ``dataset``, ``n_execute``, ``node_spacing_s``, ``close_threshold``,
-            ``lost_distance``, ``search_ahead``, ``oracle``).
+            ``lost_distance``, ``search_ahead``, ``subgoal_lead``, ``oracle``).
     """
 
     suite: str = "manipulation"
