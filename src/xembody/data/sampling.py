@@ -54,9 +54,7 @@ class SamplingConfig:
             with probability proportional to ``1 + w * |turn_t| / mean |turn|``, turn_t being
             the summed sideways motion of t's action chunk (0 on a straight, largest in a
             corner). 0 (the default) draws every step alike, and the sample stream is the one
-            without the option. Why: corners are a small share of a route's steps and the head
-            learns them last (docs/data.md, "Sampling"). It weights by the label, so where the
-            data is ambiguous it also leans the head towards turning.
+            without the option (docs/data.md, "Sampling").
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
             ``navigation.drift_key``: the simulated expert's excursions) like any other; False
             (the default) pads a chunk from its first drift step on, so that the frames a drift
