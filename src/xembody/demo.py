@@ -118,7 +118,10 @@ def _configs(plan: DemoPlan, out: Path, datasets: list[dict]) -> Path:
                  # Arm goals 20-40 steps ahead (the paper); navigation goals 0-20 (GNM /
                  # NoMaD's min_dist_cat 0), so the distance head learns the short distances
                  # the topological navigator localizes with, down to "standing on the node".
+                 # corners drawn in proportion to their turn: the hallway's failures are at
+                 # corners (docs/eval.md, layer 15)
                  "sampling": {"goal_min": 20, "goal_max": 40, "navigation_goal_range": [0, 20],
+                              "navigation_turn_weight": 2.0,
                               "goal_mask_prob": 0.25, "views": "wrist_only",
                               "short_episodes": "keep"}},
         # the denoiser predicts the clean chunk, with one noise draw: as much learnt per step
