@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from xembody.config import ConfigError, from_dict
+from xembody.data.formats.gnm import write_gnm_dataset
 from xembody.data.loader import make_loader
 from xembody.data.mixture import Mixture, MixtureConfig, NoiseDraws, mixture_weights
 from xembody.data.registry import get_spec
@@ -207,8 +208,6 @@ def test_one_spec_twice_needs_distinct_names():
 
 
 def test_turn_weight_draws_turning_steps_more_often_in_training_only(tmp_path):
-    from xembody.data.formats.gnm import write_gnm_dataset
-
     # 20 steps straight east, then a left turn through 90 degrees over 10 steps, then north
     heading = np.concatenate([np.zeros(20), np.linspace(0, np.pi / 2, 10), np.full(20, np.pi / 2)])
     pos = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], -1) * 0.12, axis=0)

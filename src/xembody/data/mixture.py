@@ -37,6 +37,8 @@ from xembody.data.sampling import SamplingConfig, draw_sample, usable_cameras
 log = logging.getLogger(__name__)
 
 MAX_REDRAWS = 8
+# the sampling fields the turn-weighted draw tables depend on (Mixture._turn_table)
+TURN_FIELDS = ("navigation_turn_weight", "chunk_size", "imitate_drift")
 DOMAIN_GROUP = {"manipulation": "manipulation", "navigation": "navigation", "driving": "navigation"}
 
 
@@ -205,7 +207,8 @@ class Mixture:
         other = copy.copy(self)
         other.sampling = dataclasses.replace(self.sampling, **changes)
         other.sampling.validate()
-        other._turn_tables = other._turn_table()
+        if any(getattr(other.sampling, f) != getattr(self.sampling, f) for f in TURN_FIELDS):
+            other._turn_tables = other._turn_table()
         return other
 
     def use_frame_cache(self, *, build: bool = True, max_bytes: int | None = None,
