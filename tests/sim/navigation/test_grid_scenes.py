@@ -180,3 +180,42 @@ def test_road_drives_follow_the_right_lane_with_turns():
                                  np.min(np.abs(probe[:, 1:] - lanes.ys), axis=1))
         assert np.median(near_centre) < 0.05
     assert {"left", "right"} <= seen
+
+
+def test_indoor_halls_are_open_furnished_and_routes_start_in_their_corner(monkeypatch):
+    from xembody.sim.navigation.env import plan_route
+    from xembody.sim.navigation.scenes import office
+
+    scenes = {seed: make_scene("indoor", seed) for seed in range(30)}
+    halls = [s for s, sc in scenes.items() if sc.extras["hall"]]
+    assert 0.2 < len(halls) / len(scenes) < 0.6
+    robot = ROBOTS["locobot"]
+    for seed in halls[:4]:
+        scene, hall = scenes[seed], scenes[seed].extras["hall"]
+        plan_cells = {(i, j) for i in range(min(hall)[0], max(hall)[0] + 1)
+                      for j in range(min(hall)[1], max(hall)[1] + 1)}
+        assert set(hall) == plan_cells and len(hall) >= 9  # a full block of 3 x 3 or more
+        # mostly open floor across the hall, furniture standing in it (not only along walls)
+        grid = scene.occupancy(robot.z_band)
+        centres = grid.cell_centres()
+        plan = scene.extras["plan"]
+        x0, y0 = plan.centre(min(hall)) - plan.cell / 2
+        x1, y1 = plan.centre(max(hall)) + plan.cell / 2
+        inner = ((centres[..., 0] > x0 + 1.5) & (centres[..., 0] < x1 - 1.5)
+                 & (centres[..., 1] > y0 + 1.5) & (centres[..., 1] < y1 - 1.5))
+        assert 0.005 < grid.blocked[inner].mean() < 0.5, seed
+        # every drawn route starts within 3 m of the hall's corner point
+        cm = occ.CostMap.build(grid, robot.radius + CLEARANCE_MARGIN, robot.radius + 0.5)
+        for k in range(3):
+            path = plan_route(cm, np.random.default_rng([seed, k]), scene)
+            assert np.linalg.norm(path[0] - scene.start_near) < 3.0 + 0.1
+            assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() > 4.0  # (drawn: 6-22 m of cost)
+    # the hall has a stream of its own: the layouts without one are those drawn without halls
+    monkeypatch.setattr(office, "HALL_SHARE", 0.0)
+    for seed in (s for s in range(12) if s not in halls):
+        with_halls, without = Mjcf("a"), Mjcf("a")
+        scenes[seed].build(with_halls)
+        make_scene("indoor", seed).build(without)
+        assert with_halls.to_xml() == without.to_xml(), seed
+    assert make_scene("indoor", halls[0]).extras["hall"] == []
+
