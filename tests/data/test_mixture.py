@@ -148,16 +148,19 @@ def test_ranks_shard_the_global_stream(mixture):
     np.testing.assert_array_equal(torch.cat([b1[0]["obs"], b1[1]["obs"]]), stream[1::2])
 
 
-def test_each_sample_draws_its_own_diffusion_noise(mixture):
+def test_each_sample_draws_its_own_diffusion_noise_and_dropout_key(mixture):
     draws = NoiseDraws(draws=3, iters=50)
     plain = _batches(make_loader(mixture, 4, seed=2)[0], 2)
     noisy = _batches(make_loader(mixture, 4, seed=2, noise=draws)[0], 2)
     for a, b in zip(plain, noisy):  # the sample itself is the one drawn without noise
-        assert set(b) - set(a) == {"noise", "timesteps"}
+        assert set(b) - set(a) == {"noise", "timesteps", "dropout_seed"}
         _same(a, {k: v for k, v in b.items() if k in a})
         assert b["noise"].shape == (4, 3, 4, 7) and b["noise"].dtype == torch.float32
         assert b["timesteps"].shape == (4, 3) and b["timesteps"].dtype == torch.int64
         assert int(b["timesteps"].min()) >= 0 and int(b["timesteps"].max()) < 50
+        seeds = b["dropout_seed"]
+        assert seeds.shape == (4,) and seeds.dtype == torch.int64 and len(set(seeds.tolist())) == 4
+        assert int(seeds.min()) >= 0 and int(seeds.max()) < 1 << 32
     every = torch.cat([b["noise"] for b in noisy])
     assert abs(float(every.mean())) < 0.15 and 0.85 < float(every.std()) < 1.15
     assert not torch.equal(every[0], every[1])  # each sample its own draw
@@ -165,6 +168,7 @@ def test_each_sample_draws_its_own_diffusion_noise(mixture):
     r1 = _batches(make_loader(mixture, 2, seed=2, rank=1, world_size=2, noise=draws)[0], 1)[0]
     assert torch.equal(r1["noise"], noisy[0]["noise"][1::2])
     assert torch.equal(r1["timesteps"], noisy[0]["timesteps"][1::2])
+    assert torch.equal(r1["dropout_seed"], noisy[0]["dropout_seed"][1::2])
     with pytest.raises(ConfigError, match="need draws >= 1"):
         NoiseDraws(draws=0, iters=50)
 

@@ -116,9 +116,12 @@ def test_resume_refuses_another_model(tmp_path):
         train(config(tmp_path, "steps=4", "model.embed_dim=48"), resume=True, progress=False)
 
 
-def test_gradient_accumulation_matches_one_big_batch(tmp_path):
-    train(config(tmp_path / "a", "steps=4"), progress=False)
-    train(config(tmp_path / "b", "steps=4", "micro_batch_size=2"), progress=False)
+@pytest.mark.parametrize("dropout", [0.0, 0.3])
+def test_gradient_accumulation_matches_one_big_batch(tmp_path, dropout):
+    # with dropout too: each sample's masks come from its own key, not from a step's RNG
+    train(config(tmp_path / "a", "steps=4", f"model.dropout={dropout}"), progress=False)
+    train(config(tmp_path / "b", "steps=4", "micro_batch_size=2", f"model.dropout={dropout}"),
+          progress=False)
     assert_close(weights(tmp_path / "a"), weights(tmp_path / "b"), atol=2e-5)
 
 

@@ -103,7 +103,8 @@ def make_loader(
 
     ``start`` and ``num_samples`` count this rank's samples. Batches are dicts of tensors with the
     keys of the training sample (docs/architecture.md), plus ``noise`` [B, n, K, 7] and
-    ``timesteps`` [B, n] when ``noise`` is given (training draws them so). Workers start with ``forkserver`` by default: a plain
+    ``timesteps`` [B, n] and ``dropout_seed`` [B] when ``noise`` is given (training draws them
+    so). Workers start with ``forkserver`` by default: a plain
     fork copies native library state (FFmpeg's decoder threads and locks after PyAV was used in
     the parent) and a worker then hangs in its first video decode.
     """

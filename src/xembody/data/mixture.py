@@ -44,11 +44,13 @@ DOMAIN_GROUP = {"manipulation": "manipulation", "navigation": "navigation", "dri
 
 @dataclass(frozen=True)
 class NoiseDraws:
-    """The diffusion loss's randomness, drawn by each training sample from its own generator.
+    """The training loss's randomness, drawn by each training sample from its own generator.
 
     A sample drawn with it carries ``noise`` float32 [draws, K, 7] (standard normal, K the
-    sampling's ``chunk_size``) and ``timesteps`` int64 [draws] (uniform in [0, iters)), drawn
-    after everything else, so the rest of the sample is the one drawn without it.
+    sampling's ``chunk_size``), ``timesteps`` int64 [draws] (uniform in [0, iters)) and
+    ``dropout_seed`` int64 (uniform in [0, 2^32): the key of its dropout masks,
+    :class:`xembody.models.sample_noise.SampleNoise`), drawn after everything else, so the
+    rest of the sample is the one drawn without it.
     """
 
     draws: int
@@ -291,7 +293,8 @@ class Mixture:
                noise: NoiseDraws | None = None) -> dict[str, np.ndarray]:
         """Sample number ``i`` of the stream with ``seed``: a pure function of (seed, i, split).
 
-        ``noise``: also draw the sample's diffusion noise and timesteps (:class:`NoiseDraws`).
+        ``noise``: also draw the sample's diffusion noise, timesteps and dropout key
+        (:class:`NoiseDraws`).
         With ``skip_bad`` a sample whose frames cannot be decoded is logged, counted in
         ``sample_skips`` and replaced by a redraw from a derived generator (still deterministic).
         """
@@ -303,6 +306,7 @@ class Mixture:
                     shape = (noise.draws, self.sampling.chunk_size, ACTION_DIM)
                     sample["noise"] = rng.standard_normal(shape, dtype=np.float32)
                     sample["timesteps"] = rng.integers(noise.iters, size=noise.draws)
+                    sample["dropout_seed"] = rng.integers(1 << 32, dtype=np.int64)
                 return sample
             except DataError as exc:
                 if not self.skip_bad or attempt == MAX_REDRAWS:

@@ -16,6 +16,7 @@ from torch import nn
 
 from xembody.config import ConfigError
 from xembody.models.config import EFFICIENTNETS, SMALL_CNNS
+from xembody.models.sample_noise import SampleNoise, drop_rows
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -84,8 +85,8 @@ class SmallCNN(nn.Module):
         self.net = nn.Sequential(*layers, *pool, nn.Flatten())
         self.out_features = CNN_SMALL_CHANNELS[-1] * (side * side if keep_spatial else 1)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+    def forward(self, x: torch.Tensor, noise: SampleNoise | None = None) -> torch.Tensor:
+        return self.net(x)  # (no stochastic layer: ``noise`` is not drawn from)
 
 
 class EfficientNetTrunk(nn.Module):
@@ -107,8 +108,23 @@ class EfficientNetTrunk(nn.Module):
         del net._fc, net._dropout
         self.net = replace_batchnorm_with_groupnorm(net)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net.extract_features(x).mean(dim=(2, 3))
+    def forward(self, x: torch.Tensor, noise: SampleNoise | None = None) -> torch.Tensor:
+        """float [N, C, H, W] -> [N, F]. In training, each block's drop connect (stochastic
+        depth, efficientnet-pytorch's rates) draws per row from ``noise`` when given (rows
+        sample-major), from the global RNG otherwise."""
+        if noise is None or not self.training:
+            return self.net.extract_features(x).mean(dim=(2, 3))
+        net = self.net
+        x = net._swish(net._bn0(net._conv_stem(x)))
+        rate = net._global_params.drop_connect_rate or 0.0
+        for idx, block in enumerate(net._blocks):
+            out = block(x)  # without its drop connect, applied here to the residual branch
+            args = block._block_args
+            if block.id_skip and args.stride == 1 and args.input_filters == args.output_filters:
+                out = x + drop_rows(out - x, rate * idx / len(net._blocks), True, noise)
+            x = out
+        x = net._swish(net._bn1(net._conv_head(x)))
+        return x.mean(dim=(2, 3))
 
 
 def _affine_weights(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -154,7 +170,9 @@ def _load_efficientnet_weights(net: nn.Module, path: Path, in_channels: int) -> 
 class ImageEncoder(nn.Module):
     """uint8 channels-last images -> tokens.
 
-    ``forward(images)``: uint8 [N, H, W, 3*k] (k images stacked on channels) -> float [N, D].
+    ``forward(images, noise=None)``: uint8 [N, H, W, 3*k] (k images stacked on channels) ->
+    float [N, D]; ``noise``: the per-sample draws of a training forward (:class:`SampleNoise`,
+    rows sample-major), for the EfficientNet trunks' drop connect.
     Normalizes each 3-channel group with ImageNet mean/std and runs the trunk in
     ``torch.channels_last`` memory format.
     """
@@ -180,11 +198,11 @@ class ImageEncoder(nn.Module):
                              persistent=False)
         self.trunk.to(memory_format=torch.channels_last)
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
+    def forward(self, images: torch.Tensor, noise: SampleNoise | None = None) -> torch.Tensor:
         # NHWC -> NCHW view keeps the channels-last strides; the float ops preserve them.
         x = images.permute(0, 3, 1, 2).to(self.mean.dtype)
         x = (x / 255.0 - self.mean) * self.inv_std
-        return self.proj(self.trunk(x))
+        return self.proj(self.trunk(x, noise))
 
 
 class PointwiseConv2d(nn.Module):

@@ -11,6 +11,8 @@ goal_mask      bool [B]                    True = goal hidden from the model
 actions        float32 [B, K, 7]           normalized unified actions in [-1, 1]
 action_pad     bool [B, K]                 True where a step is no label (past the episode, drift)
 distance       float32 [B]                 steps from t to the goal frame
+dropout_seed   int64 [B] (optional)        the sample's key for its dropout and drop-connect
+                                           masks in training (:class:`SampleNoise`)
 =============  ==========================  ==================================================
 
 (``dataset_id`` and ``domain_id`` may be present; the model does not use them.)
@@ -29,6 +31,7 @@ from xembody.models.config import ModelConfig
 from xembody.models.diffusion import DiffusionHead
 from xembody.models.encoders import ImageEncoder
 from xembody.models.heads import DiscreteHead, DistanceHead, masked_sum
+from xembody.models.sample_noise import SampleNoise
 from xembody.models.transformer import TokenTransformer
 
 
@@ -77,7 +80,8 @@ class PolicyModel(nn.Module):
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor | None,
                goal_mask: torch.Tensor | None,
-               obs_tokens: torch.Tensor | None = None) -> torch.Tensor:
+               obs_tokens: torch.Tensor | None = None,
+               sample_noise: SampleNoise | None = None) -> torch.Tensor:
         """Embedding z float [B, D] of an observation history and goal.
 
         obs uint8 [B, C+1, H, W, 3] (oldest first); goal uint8 [B, H, W, 3]; goal_mask bool [B]
@@ -85,27 +89,29 @@ class PolicyModel(nn.Module):
         ``goal_mask`` both None hide the goal of every sample (the goal encoder is skipped).
         Without goal conditioning, goal and goal_mask are ignored. ``obs_tokens`` float
         [B, C+1, D]: ``obs_encoder`` of each frame, computed by the caller (e.g. kept from
-        earlier calls: each frame's token depends on that frame only).
+        earlier calls: each frame's token depends on that frame only). ``sample_noise``: the
+        per-sample draws of the stochastic layers in training (None: the global RNG).
         """
         self.check_images(obs, goal, goal_mask)
         b, t, h, w, _ = obs.shape
         if obs_tokens is None:
-            tokens = self.obs_encoder(obs.reshape(b * t, h, w, 3)).view(b, t, -1)
+            tokens = self.obs_encoder(obs.reshape(b * t, h, w, 3), sample_noise).view(b, t, -1)
         else:
             tokens = obs_tokens
         if self.goal_encoder is None:
-            return self.transformer(tokens, None)
+            return self.transformer(tokens, None, sample_noise)
         if goal is None:
             goal_mask = torch.ones(b, dtype=torch.bool, device=obs.device)
             goal_token = tokens.new_zeros(b, 1, tokens.shape[-1])
         else:
-            goal_token = self.goal_encoder(torch.cat([obs[:, -1], goal], dim=-1)).unsqueeze(1)
+            pair = torch.cat([obs[:, -1], goal], dim=-1)
+            goal_token = self.goal_encoder(pair, sample_noise).unsqueeze(1)
             # Zeroing the hidden token as well as masking it keeps z exactly goal-independent.
             goal_token = torch.where(goal_mask.view(b, 1, 1), torch.zeros_like(goal_token),
                                      goal_token)
         padding = torch.cat([torch.zeros(b, t, dtype=torch.bool, device=obs.device),
                              goal_mask.view(b, 1)], dim=1)
-        return self.transformer(torch.cat([tokens, goal_token], dim=1), padding)
+        return self.transformer(torch.cat([tokens, goal_token], dim=1), padding, sample_noise)
 
     def sample_actions(self, z: torch.Tensor, num_samples: int = 1,
                        generator: torch.Generator | None = None,
@@ -146,14 +152,18 @@ class PolicyModel(nn.Module):
 
         ``noise`` / ``timesteps`` fix the diffusion draws (see :meth:`DiffusionHead.loss`);
         otherwise they come from ``generator`` or the global RNG. The discrete head ignores
-        them. ``checked=True`` skips :meth:`check_targets` (ValueError for bad targets) for a
+        them. The dropout and drop-connect masks of training come from each sample's
+        ``dropout_seed`` when the batch has it (:class:`SampleNoise`: a sample's loss then does
+        not depend on its batch-mates), else from the global RNG. ``checked=True`` skips :meth:`check_targets` (ValueError for bad targets) for a
         caller that already ran it on this batch, e.g. on its CPU copy, so that the check costs
         no device sync.
         """
         if not checked:
             self.check_targets(batch)
         goal_mask = self._effective_goal_mask(batch)
-        z = self.encode(batch["obs"], batch.get("goal"), goal_mask)
+        seeds = batch.get("dropout_seed")
+        draws = SampleNoise(seeds) if self.training and seeds is not None else None
+        z = self.encode(batch["obs"], batch.get("goal"), goal_mask, sample_noise=draws)
         actions = batch["actions"].to(z.dtype)
         if isinstance(self.action_head, DiffusionHead):
             per_entry = self.action_head.loss(z, actions, noise, timesteps, generator)

@@ -127,17 +127,18 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
 
     ``micro_batches``: the loader's CPU batches of this step (the batch contract of
     :mod:`xembody.models.policy_model`, plus ``noise`` float32 [B, n, K, 7] and ``timesteps``
-    int64 [B, n], the diffusion draws each sample made from its own generator,
-    :class:`~xembody.data.mixture.NoiseDraws`). Their targets are checked on the CPU
-    (ValueError, as :meth:`PolicyModel.check_targets`), so the check costs no device sync. A
-    micro-batch's loss is its summed action and distance errors divided by the GLOBAL counts
+    int64 [B, n], the diffusion draws each sample made from its own generator, and
+    ``dropout_seed`` int64 [B], the key of its dropout masks,
+    :class:`~xembody.data.mixture.NoiseDraws`; no randomness of the step comes from a global
+    RNG). Their targets are checked on the CPU (ValueError, as
+    :meth:`PolicyModel.check_targets`), so the check costs no device sync. A micro-batch's loss
+    is its summed action and distance errors divided by the GLOBAL counts
     (:meth:`PolicyModel.loss_counts` over every micro-batch and rank), so the gradient does not
     depend on how the batch is split. Raises FloatingPointError (naming ``step``) for a
     non-finite gradient norm, before the weights change.
     """
     model = learner.model
     world, accum = runtime.world_size, len(micro_batches)
-    torch.manual_seed(config.seed * 1_000_003 + step * world + runtime.rank)  # dropout etc.
     # 1. check the targets and count what the losses average over, on the CPU, then over ranks
     counts = [0.0, 0.0]
     for batch in micro_batches:
