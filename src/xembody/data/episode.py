@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 
 class DataError(ValueError):
@@ -35,7 +36,6 @@ def decode_image_bytes(data: bytes, where: str) -> np.ndarray:
     undecodable bytes and for images over :data:`MAX_FRAME_PIXELS` (checked from the header,
     before decoding).
     """
-    from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(io.BytesIO(data)) as img:

@@ -12,6 +12,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from xembody.atomic import write_bytes_atomic
@@ -98,7 +99,6 @@ def _episode_job(job: tuple) -> dict:
 
 
 def _init_worker() -> None:
-    import torch
 
     torch.set_num_threads(1)  # one process per core is faster than threads fighting over them
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from xembody.config import ConfigError
 from xembody.data.formats.topomap import TopologicalMap
@@ -125,7 +126,6 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
             places = range(config.place_stride, len(topomap) - config.goal_ahead,
                            config.place_stride)
             if progress and bar is None:
-                from tqdm import tqdm
 
                 bar = tqdm(total=config.layouts * len(places), desc="probe places", unit="place")
             env = map_env(folder, start_noise=(0.0, 0.0))

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,8 +63,6 @@ class Terminated(KeyboardInterrupt):
 def _terminate_as_interrupt():
     """SIGTERM raises :class:`Terminated` in the main thread, so that a killed study logs
     where it stopped and releases its folder, as Ctrl-C does."""
-    import signal
-    import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -395,7 +396,6 @@ def write_results(study: StudyConfig, out: Path, states: list[ArmState]) -> dict
 def main_detached(argv: list[str], out: Path) -> int:
     """Start ``xembody`` with ``argv`` in a new session, its output appended to
     ``<out>/study.out``; returns its process id."""
-    import subprocess
 
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "study.out", "ab") as sink:

@@ -22,6 +22,7 @@ from typing import Any
 import torch
 import torch.distributed as dist
 from torch.optim.swa_utils import AveragedModel
+from tqdm import tqdm
 
 from xembody.config import ConfigError, to_dict
 from xembody.data.frame_cache import FrameCacheError, check_plan
@@ -346,7 +347,6 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
 
     bar = None
     if progress and runtime.is_main:
-        from tqdm import tqdm
 
         bar = tqdm(total=config.steps, initial=step, desc="train", unit="step", dynamic_ncols=True)
     metrics: dict[str, float] = {}

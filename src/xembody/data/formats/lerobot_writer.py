@@ -21,6 +21,7 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from xembody.atomic import replace_dir, temp_dir_beside
 from xembody.data.episode import DataError, Episode
@@ -114,7 +115,6 @@ def _numpy_to_arrow(value: np.ndarray, arrow_type):
 
 
 def _encode_png(frame: np.ndarray) -> bytes:
-    from PIL import Image
 
     out = io.BytesIO()
     Image.fromarray(frame).save(out, format="PNG")

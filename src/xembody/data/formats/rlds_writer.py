@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 from xembody.atomic import remove_abandoned
 from xembody.config import ConfigError
@@ -205,7 +206,6 @@ def _flatten(tree: Mapping, prefix: str = "") -> dict[str, Any]:
 
 
 def _encode_image(frame, leaf: FeatureLeaf, where: str) -> bytes:
-    from PIL import Image
 
     if isinstance(frame, (bytes, bytearray, memoryview)):
         return bytes(frame)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 from xembody.data.episode import MAX_FRAME_PIXELS, DataError, EncodedFrames, FeatureInfo
 from xembody.data.formats.tf_example import BYTES_LIST, FLOAT_LIST, INT64_LIST
@@ -245,7 +246,6 @@ def decode_tfds_image(data: bytes, dtype: str, shape: tuple[int, ...], where: st
     Raises a DataError naming ``where`` for undecodable bytes, a PNG whose mode does not match
     the declared dtype, or a decoded size that contradicts ``shape``.
     """
-    from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(io.BytesIO(data)) as img:
