@@ -103,9 +103,7 @@ class SceneEntry:
 REGISTRY: dict[str, SceneEntry] = {e.name: e for e in (
     SceneEntry("indoor", build_indoor, "SACSoN, GO Stanford, Cory Hall", "training",
                "office floor on a lattice of 2.3-3.1 m cells: a random spanning-tree maze of "
-               "corridors with loops, corners, doorways, open rooms with tables; in 40% of the layouts "
-               "a hall of 3 x 3 cells or more (tables, sofas, shelving, planters across it; "
-               "routes start in one of its corners); every wall "
+               "corridors with loops, corners, doorways, open rooms with tables; every wall "
                "piece its own texture (plaster, brick, panelling, wallpaper or tiles per zone, "
                "skirting, numbered doors, posters, notice boards, signs); cabinets, bins, plants, "
                "chairs, boxes along the walls; carpet, tiles, wood or linoleum; a ceiling with "
@@ -151,7 +149,7 @@ STANDS_IN_FOR = {n: REGISTRY[n].stands_in_for + {"training": "", "other": " (not
 OPTIONS = ("corner_markers",)
 # The scenes' looks: bump when what a layout looks like changes, so that maps recorded before
 # (their sim.json says which) are recorded again instead of compared against a changed world.
-WORLD_VERSION = 3
+WORLD_VERSION = 2
 
 
 def parse_scene_name(name: str) -> tuple[str, SceneOptions]:

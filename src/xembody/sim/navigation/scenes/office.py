@@ -13,7 +13,7 @@ from xembody.sim.navigation.scenes.decor import (
     texture_furniture,
 )
 from xembody.sim.navigation.scenes.floorplan import Floorplan, against_wall
-from xembody.sim.navigation.scenes.props import cabinet, clutter_item
+from xembody.sim.navigation.scenes.props import clutter_item
 
 
 def office_looks(scene: Scene, rng) -> tuple[Callable, tuple]:
@@ -97,10 +97,8 @@ def add_office(scene: Scene, plan: Floorplan, rng, *, clutter: float, height: fl
 
 
 def build_indoor(seed: int, rng) -> Scene:
-    """An office floor: a maze of corridors on a lattice of cells, with loops, doorways, open
-    rooms and (in :data:`HALL_SHARE` of the layouts) a furnished hall, cluttered along the walls
-    (``route_length`` 6-22 m). ``extras``: the ``plan`` and the ``hall``'s cells (empty
-    without one)."""
+    """An office floor: a maze of corridors on a lattice of cells, with loops, doorways and open
+    rooms, cluttered along the walls (``route_length`` 6-22 m)."""
     # the lattice: nx x ny square cells; a passage is a pair of neighbours with no wall between
     nx, ny = int(rng.integers(4, 7)), int(rng.integers(3, 6))
     cell = float(rng.uniform(2.3, 3.1))
@@ -131,22 +129,18 @@ def build_indoor(seed: int, rng) -> Scene:
         i, j = int(rng.integers(0, nx - 1)), int(rng.integers(0, ny - 1))
         block = [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
         rooms.append(block)
-        passages |= open_block(block)
-    # an open hall (a lobby, canteen or lab: 3 x 3 cells or more) in some layouts, from a stream
-    # of its own so that the layouts without one are the ones drawn before halls existed
-    hall_rng = np.random.default_rng([seed, HALL_STREAM])
-    hall = draw_hall(hall_rng, nx, ny) if hall_rng.random() < HALL_SHARE else []
-    passages |= open_block(hall)
-    rooms = [b for b in rooms if not set(b) & set(hall)]  # the hall has furniture of its own
+        for a in block:
+            for b in block:
+                if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1:
+                    passages.add(frozenset((a, b)))
     # narrow a fifth of the passages to a doorway (its width, m), never inside an open room
     doors = {}
     for p in sorted(passages, key=lambda p: sorted(p)):
-        if rng.random() < 0.2 and not any(set(p) <= set(b) for b in rooms + [hall]):
+        if rng.random() < 0.2 and not any(set(p) <= set(b) for b in rooms):
             doors[p] = float(rng.uniform(1.5, min(1.9, cell - 0.4)))
     plan = Floorplan(cells, passages, cell, doors=doors)
     scene = Scene("indoor", seed, plan.bounds(0.3), 0.1, route_length=(6.0, 22.0),
-                  description=f"office floor, {nx} x {ny} cells of {cell:.1f} m"
-                  + (f", a hall of {len(hall)} cells" if hall else ""))
+                  description=f"office floor, {nx} x {ny} cells of {cell:.1f} m")
     sky_and_sun(scene, rng, indoor=True)
     scene.allowed = plan.contains  # the occupancy grid blocks everything outside the building
     # walls, decals, ceiling and wall-side clutter; the rooms' cells stay clear for the tables
@@ -158,68 +152,7 @@ def build_indoor(seed: int, rng) -> Scene:
         top = vary(rng, (0.6, 0.45, 0.3, 1), 0.08)
         scene.add(Prim("box", (*centre, 0.37), (*half, 0.37), yaw=float(rng.uniform(0, np.pi)),
                        rgba=top))
-    scene.extras["plan"], scene.extras["hall"] = plan, hall
-    if hall:
-        furnish_hall(scene, plan, hall, hall_rng)
     return scene
-
-
-HALL_STREAM = 17
-HALL_SHARE = 0.4  # of the indoor layouts
-
-
-def open_block(block) -> set:
-    """The passages between the neighbouring cells of ``block`` (no inner walls)."""
-    return {frozenset((a, b)) for a in block for b in block
-            if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1}
-
-
-def draw_hall(rng, nx: int, ny: int) -> list:
-    """The cells of a hall: a block of 3 x 3 cells up to the whole floor."""
-    w, h = int(rng.integers(3, nx + 1)), int(rng.integers(3, ny + 1))
-    i, j = int(rng.integers(0, nx - w + 1)), int(rng.integers(0, ny - h + 1))
-    return [(a, b) for a in range(i, i + w) for b in range(j, j + h)]
-
-
-def furnish_hall(scene: Scene, plan: Floorplan, hall: list, rng) -> None:
-    """Free-standing furniture across a hall (tables with chairs, sofas, shelving, planters),
-    kept 1.6 m from its walls and 3 m apart (centres) so paths run between them, and routes that start
-    in one of its corners: the views of an open room (distant walls over a wide floor) that the
-    corridors never give."""
-    x0, y0 = plan.centre(min(hall)) - plan.cell / 2
-    x1, y1 = plan.centre(max(hall)) + plan.cell / 2
-    placed = []
-    for _ in range(2 + len(hall) // 3):
-        x, y = rng.uniform(x0 + 1.6, x1 - 1.6), rng.uniform(y0 + 1.6, y1 - 1.6)
-        if any(np.hypot(x - a, y - b) < 3.0 for a, b in placed):
-            continue
-        placed.append((x, y))
-        kind = rng.choice(["table", "sofa", "shelf", "planter"], p=[0.35, 0.25, 0.2, 0.2])
-        yaw = float(rng.choice([0.0, np.pi / 2]) + rng.uniform(-0.2, 0.2))
-        if kind == "table":
-            add_table(scene, rng, (x, y), (rng.uniform(0.45, 0.8), rng.uniform(0.35, 0.5)),
-                      chairs=rng.random() < 0.6, name=None)
-            continue
-        if kind == "sofa":
-            items = sofa(rng, x, y, yaw)
-        elif kind == "shelf":
-            items = [cabinet(rng, x, y, yaw, 0.4, rng.uniform(0.8, 1.6), rng.uniform(1.2, 1.9))]
-        else:
-            items = clutter_item(rng, x, y, yaw, 0.5, kind="plant")
-        texture_furniture(scene, rng, items)
-        scene.add(*items)
-    k = int(rng.integers(4))  # the corner the routes start in
-    scene.start_near = np.array([x1 - 0.9 if k & 1 else x0 + 0.9, y1 - 0.9 if k & 2 else y0 + 0.9])
-
-
-def sofa(rng, x: float, y: float, yaw: float) -> list[Prim]:
-    """A seat and a back rest (both solid)."""
-    colour = hsv(rng.random(), rng.uniform(0.2, 0.6), rng.uniform(0.25, 0.6))
-    length = rng.uniform(0.7, 1.1)
-    c, s = np.cos(yaw), np.sin(yaw)
-    return [Prim("box", (x, y, 0.22), (0.4, length, 0.22), yaw=yaw, rgba=colour),
-            Prim("box", (x - c * 0.33, y - s * 0.33, 0.55), (0.08, length, 0.3), yaw=yaw,
-                 rgba=colour)]
 
 
 def build_hallway(seed: int, rng) -> Scene:
@@ -255,7 +188,8 @@ def build_kitchen(seed: int, rng) -> Scene:
     nx, ny = int(rng.integers(3, 5)), int(rng.integers(3, 5))
     cell = float(rng.uniform(2.4, 2.8))
     cells = {(i, j) for i in range(nx) for j in range(ny)}
-    passages = open_block(cells)
+    passages = {frozenset((a, b)) for a in cells for b in cells
+                if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1}
     plan = Floorplan(cells, passages, cell)
     scene = Scene("eval_kitchen", seed, plan.bounds(0.3), 0.1, split="eval",
                   description=f"open kitchen, {nx * cell:.1f} x {ny * cell:.1f} m")
@@ -304,13 +238,12 @@ def add_kitchen_fixtures(scene: Scene, plan: Floorplan, rng, *, table: bool = Tr
 
 
 def add_table(scene: Scene, rng, centre, half, *, chairs: bool, height: float = 0.74,
-              chair_sides=("n", "s"), name: str | None = "table_top") -> dict:
-    """A table (top and four legs, all solid) with optional chairs; returns its geometry.
-    ``name``: the top's geom name (unique in a scene; None for unnamed tables)."""
+              chair_sides=("n", "s")) -> dict:
+    """A table (top and four legs, all solid) with optional chairs; returns its geometry."""
     wood = vary(rng, (0.62, 0.46, 0.3, 1), 0.07)
     x, y = centre
     scene.add(Prim("box", (x, y, height - 0.02), (half[0], half[1], 0.02), rgba=wood,
-                   name=name))
+                   name="table_top"))
     for sx in (-1, 1):
         for sy in (-1, 1):
             scene.add(Prim("cylinder", (x + sx * (half[0] - 0.05), y + sy * (half[1] - 0.05),
@@ -330,7 +263,8 @@ def add_table(scene: Scene, rng, centre, half, *, chairs: bool, height: float = 
 
 def build_calibration(seed: int, rng) -> Scene:
     cells = {(i, j) for i in range(4) for j in range(4)}
-    passages = open_block(cells)
+    passages = {frozenset((a, b)) for a in cells for b in cells
+                if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1}
     plan = Floorplan(cells, passages, 2.5, origin=(-5.0, -5.0))
     scene = Scene("calibration", seed, plan.bounds(0.3), 0.1, split="fixed",
                   description="plain 10 x 10 m room for camera checks (the same for every seed)")

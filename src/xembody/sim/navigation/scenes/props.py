@@ -58,12 +58,9 @@ def cabinet(rng, x, y, yaw, depth, width, height) -> Prim:
                 rgba=vary(rng, (*colour, 1), 0.05))
 
 
-def clutter_item(rng, x, y, yaw, depth, kind: str | None = None) -> list[Prim]:
-    """Something that stands in an office: a cabinet, a bin, a plant, a chair or boxes
-    (``kind``; drawn when None)."""
-    if kind is None:
-        kind = rng.choice(["cabinet", "bin", "plant", "chair", "boxes"],
-                          p=[0.3, 0.2, 0.2, 0.15, 0.15])
+def clutter_item(rng, x, y, yaw, depth) -> list[Prim]:
+    """Something that stands in an office: a cabinet, a bin, a plant, a chair or boxes."""
+    kind = rng.choice(["cabinet", "bin", "plant", "chair", "boxes"], p=[0.3, 0.2, 0.2, 0.15, 0.15])
     if kind == "cabinet":
         return [cabinet(rng, x, y, yaw, depth, rng.uniform(0.6, 1.2), rng.uniform(0.8, 1.9))]
     if kind == "bin":
