@@ -79,7 +79,7 @@ def dropout(x: torch.Tensor, p: float, training: bool, noise: SampleNoise | None
         return x
     if noise is None:
         return F.dropout(x, p, True)
-    keep = noise.uniform(x.shape[0], x.shape[1:], x.dtype) >= p
+    keep = noise.uniform(x.shape[0], x.shape[1:]) >= p  # compared in float32, also under autocast
     return x * keep / (1.0 - p)
 
 
@@ -93,5 +93,5 @@ def drop_rows(x: torch.Tensor, p: float, training: bool, noise: SampleNoise | No
     if noise is None:
         u = torch.rand((x.shape[0], *ones), dtype=x.dtype, device=x.device)
     else:
-        u = noise.uniform(x.shape[0], ones, x.dtype)
+        u = noise.uniform(x.shape[0], ones)
     return x * (u >= p) / (1.0 - p)
