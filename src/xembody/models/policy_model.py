@@ -154,7 +154,8 @@ class PolicyModel(nn.Module):
         otherwise they come from ``generator`` or the global RNG. The discrete head ignores
         them. The dropout and drop-connect masks of training come from each sample's
         ``dropout_seed`` when the batch has it (:class:`SampleNoise`: a sample's loss then does
-        not depend on its batch-mates), else from the global RNG. ``checked=True`` skips :meth:`check_targets` (ValueError for bad targets) for a
+        not depend on its batch-mates), else from the global RNG. ``checked=True`` skips
+        :meth:`check_targets` (ValueError for bad targets) for a
         caller that already ran it on this batch, e.g. on its CPU copy, so that the check costs
         no device sync.
         """

@@ -52,9 +52,8 @@ class SampleNoise:
         self.seeds = seeds.to(torch.int64) & MASK32
         self.draws = 0
 
-    def uniform(self, rows: int, shape: tuple[int, ...] | torch.Size,
-                dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        """float [rows, *shape] in [0, 1) (24-bit resolution); ``rows`` = B * r, row i
+    def uniform(self, rows: int, shape: tuple[int, ...] | torch.Size) -> torch.Tensor:
+        """float32 [rows, *shape] in [0, 1) (24-bit resolution); ``rows`` = B * r, row i
         belonging to sample i // r (sample-major, as ``obs.reshape(B * T, ...)`` lays
         frames out). ValueError when ``rows`` is not a multiple of B."""
         b = len(self.seeds)
@@ -68,7 +67,7 @@ class SampleNoise:
         counter = _mix32(torch.arange(per_sample, device=device, dtype=torch.int64))
         bits = _mix32(_mix32(key[:, None] ^ counter[None, :]) ^ key[:, None])
         values = (bits >> 8).to(torch.float32) * (1.0 / (1 << 24))
-        return values.to(dtype).view(rows, *shape)
+        return values.view(rows, *shape)
 
 
 def dropout(x: torch.Tensor, p: float, training: bool, noise: SampleNoise | None) -> torch.Tensor:
