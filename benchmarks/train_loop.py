@@ -9,8 +9,10 @@ runs, each in a fresh process, one after another in this run:
   (the cache built before timing) and W DataLoader workers;
 - ``loop, decoding, W workers``: the same loop reading and decoding frames from the files
   (``data.frame_cache=false``); W=1 is the demo's setting;
-- ``today's loop`` (with ``--old-src``, e.g. a checkout of the commit before the frame cache):
-  that code's loop on the same configs, its default data path;
+- ``today's loop`` (with ``--old-src``, e.g. ``git archive e6c7175 src``, the code the
+  throughput issue was filed against): that code's loop with the training config that code's
+  demo writes (its model and sampling settings, e.g. four noise draws per sample), on the same
+  recording, its default data path;
 - ``upper bound``: the same loop fed ONE in-memory batch over and over (its loader replaced):
   everything of a step except getting samples; ``model-only step``: forward, backward, clip,
   AdamW on that batch (``benchmarks/train_step.py``'s loop), without EMA, noise draws or logging.
@@ -47,10 +49,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record(data: Path, reach: int, nav: int, car: int, runs_per_route: int = 1) -> Path:
+def record(data: Path, reach: int, nav: int, car: int,
+           runs_per_route: int = 1) -> tuple[Path, list[dict]]:
     """Record the mixture (skipping datasets already there) and write the demo's configs;
-    returns the training config. ``runs_per_route`` > 1 records the LoCoBot runs as groups
-    driving one route each (with ``places.json``), which place goals need."""
+    returns the training config and the mixture's datasets. ``runs_per_route`` > 1 records
+    the LoCoBot runs as groups driving one route each (with ``places.json``), which place
+    goals need."""
     from xembody import demo
     from xembody.sim.navigation.record import record_gnm_dataset
 
@@ -63,7 +67,36 @@ def record(data: Path, reach: int, nav: int, car: int, runs_per_route: int = 1) 
                            excursion_rate=plan.nav_excursion_rate,
                            runs_per_route=runs_per_route, progress=False)
     datasets = demo._record(plan, data / "data")
-    return demo._configs(plan, data, datasets)
+    return demo._configs(plan, data, datasets), datasets
+
+
+# Run under the old code's PYTHONPATH: that code's own demo configs for the same recording
+# (argv: out folder, datasets JSON, steps, batch), printed as the training config's path.
+OLD_CONFIGS = """
+import dataclasses, json, sys
+from pathlib import Path
+from xembody import demo
+fields = {f.name for f in dataclasses.fields(demo.DemoPlan)}
+sizes = dict(reach_episodes=0, nav_trajectories=0, car_clips=0, train_steps=int(sys.argv[3]),
+             batch_size=int(sys.argv[4]), eval_episodes=0, nav_eval_episodes=0, workers=1)
+plan = demo.DemoPlan(**{k: v for k, v in sizes.items() if k in fields})
+print(demo._configs(plan, Path(sys.argv[1]), json.loads(sys.argv[2])))
+"""
+
+
+def old_config(data: Path, datasets: list[dict], old_src: Path) -> Path:
+    """The demo's training config as the old code wrote it (its model and sampling settings),
+    reading this run's recording: today's loop is that code with that config."""
+    out = data / "old"
+    out.mkdir(exist_ok=True)
+    if not (out / "data").exists():
+        (out / "data").symlink_to(data / "data")
+    done = subprocess.run([sys.executable, "-c", OLD_CONFIGS, str(out), json.dumps(datasets),
+                           "100", "64"], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(old_src)})
+    if done.returncode != 0:
+        raise SystemExit(f"--old-src {old_src}: could not write its demo configs\n{done.stderr[-2000:]}")
+    return Path(done.stdout.strip().splitlines()[-1])
 
 
 def overrides(args, variant: dict) -> list[str]:
@@ -245,7 +278,8 @@ def main() -> None:
     data = args.data or Path(tempfile.mkdtemp(prefix="xembody-train-loop-"))
     os.environ.setdefault("XEMBODY_CACHE_DIR", str(data / "cache"))
     t0 = time.perf_counter()
-    config = record(data, args.reach, args.nav, args.car, args.runs_per_route)
+    config, datasets = record(data, args.reach, args.nav, args.car, args.runs_per_route)
+    config_old = old_config(data, datasets, args.old_src) if args.old_src else None
     print(f"recording and configs in {data} ({time.perf_counter() - t0:.0f} s); cache "
           f"{os.environ['XEMBODY_CACHE_DIR']}", flush=True)
     rows = []
@@ -259,7 +293,8 @@ def main() -> None:
             env = dict(os.environ)
             if variant.get("old"):
                 env["PYTHONPATH"] = str(args.old_src)
-            cmd = [sys.executable, __file__, "--child", json.dumps(variant), "--config", str(config),
+            run_config = config_old if variant.get("old") else config
+            cmd = [sys.executable, __file__, "--child", json.dumps(variant), "--config", str(run_config),
                    "--steps", str(args.steps), "--warmup", str(args.warmup)]
             if args.profile and variant["kind"] != "model":
                 cmd.append("--profile")
@@ -290,6 +325,7 @@ def main() -> None:
               "setup": {"reach_episodes": args.reach, "nav_trajectories": args.nav,
                         "car_clips": args.car, "steps": args.steps, "warmup": args.warmup,
                         "config": str(config), "old_src": str(args.old_src) if args.old_src else None,
+                        "old_config": str(config_old) if config_old else None,
                         "runs_per_route": args.runs_per_route, "set": args.set or []},
               "runs": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
