@@ -46,6 +46,10 @@ def register(subparsers) -> None:
                    help="navigation: aim this many followed nodes beyond NoMaD's subgoal "
                         "(default 0, NoMaD's); for a head that reads the node it stands on as "
                         "a few steps, so that at a corner the subgoal shows the turn")
+    p.add_argument("--waypoint-spacing", type=float, metavar="METRES",
+                   help="navigation: metres per step the policy's waypoints are scaled with "
+                        "(default: the --dataset's metric_waypoint_spacing); lower drives "
+                        "slower along the same path shape, NoMaD's MAX_V / RATE per robot")
     p.add_argument("--oracle", choices=["waypoints", "distances"],
                    help="navigation, with --agent policy: take this output from the true state "
                         "instead of the checkpoint, to see which fails in closed loop: "
@@ -80,6 +84,8 @@ def cmd_eval(args) -> int:
         raise ConfigError(f"--close-threshold: must be > 0 steps, got {args.close_threshold}")
     if args.subgoal_lead < 0:
         raise ConfigError(f"--subgoal-lead: must be >= 0 nodes, got {args.subgoal_lead}")
+    if args.waypoint_spacing is not None and not args.waypoint_spacing > 0:
+        raise ConfigError(f"--waypoint-spacing: must be > 0 metres, got {args.waypoint_spacing}")
     if args.oracle and args.agent != "policy":
         raise ConfigError(f"--oracle: replaces an output of a policy; --agent {args.agent} "
                           "has no model outputs to replace")
@@ -87,7 +93,8 @@ def cmd_eval(args) -> int:
                      camera=args.camera, node_spacing_s=args.node_spacing,
                      lost_distance=args.lost_distance, search_ahead=args.search_ahead,
                      close_threshold=args.close_threshold, waypoints=args.waypoints,
-                     subgoal_lead=args.subgoal_lead, oracle=args.oracle)
+                     subgoal_lead=args.subgoal_lead, waypoint_spacing=args.waypoint_spacing,
+                     oracle=args.oracle)
     try:
         tasks = select_tasks(suite_tasks(args.suite), args.task)
     except ValueError as exc:

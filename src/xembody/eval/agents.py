@@ -44,6 +44,9 @@ class AgentSpec:
             (``NavigatorConfig.waypoints``).
         subgoal_lead: followed nodes the subgoal leads NoMaD's by
             (``NavigatorConfig.subgoal_lead``; 0 = NoMaD).
+        waypoint_spacing: metres per step the policy's waypoints are scaled with
+            (``NavigatorConfig.waypoint_spacing``, NoMaD's ``MAX_V / RATE``); None: the
+            training dataset's ``metric_waypoint_spacing``.
         oracle: navigation only, for ``policy``: take this output from the oracle instead of
             the checkpoint, ``waypoints`` (the distance head localizes, the true route drives)
             or ``distances`` (the true pose localizes, the action head drives), to tell which
@@ -65,10 +68,14 @@ class AgentSpec:
     close_threshold: float = 3.0
     waypoints: str = "first"
     subgoal_lead: int = 0
+    waypoint_spacing: float | None = None
     oracle: str | None = None
     device: str = "cpu"
 
     def __post_init__(self):
+        if self.waypoint_spacing is not None and not self.waypoint_spacing > 0:
+            raise ValueError(f"waypoint_spacing: must be > 0 metres per step, got "
+                             f"{self.waypoint_spacing!r}")
         if self.oracle is not None and (self.kind != "policy" or self.oracle not in ORACLE_PARTS):
             raise ValueError(f"oracle: {self.oracle!r} for agent {self.kind!r}; a policy agent "
                              f"takes one of {list(ORACLE_PARTS)} from the oracle")
@@ -79,7 +86,9 @@ class AgentSpec:
             oracle = f" + oracle {self.oracle}" if self.oracle else ""
             mean = ", mean waypoints" if self.waypoints == "mean" else ""
             lead = f", subgoal lead {self.subgoal_lead}" if self.subgoal_lead else ""
-            return f"policy ({self.checkpoint}{mean}{lead}){oracle}"
+            spacing = (f", {self.waypoint_spacing:g} m/step" if self.waypoint_spacing is not None
+                       else "")
+            return f"policy ({self.checkpoint}{mean}{lead}{spacing}){oracle}"
         return self.kind
 
     @property

@@ -157,7 +157,8 @@ def _parts(robot, spec, topomap, embodiment, seed):
     config = NavigatorConfig(dataset=dataset, seed=seed, node_spacing_s=spec.node_spacing_s,
                              lost_distance=spec.lost_distance, search_ahead=spec.search_ahead,
                              close_threshold=spec.close_threshold, waypoints=spec.waypoints,
-                             subgoal_lead=spec.subgoal_lead)
+                             subgoal_lead=spec.subgoal_lead,
+                             waypoint_spacing=spec.waypoint_spacing)
     navigator = TopologicalNavigator(policy, topomap, config)
     controller = WaypointController(base_limits(robot.env.robot),
                                     dt=waypoint_dt(config.waypoint_index, topomap.rate_hz))

@@ -202,7 +202,8 @@ class Evaluation:
         image_size: rendered images, px (default: the model's).
         agent: options of the policy agent (:class:`~xembody.eval.agents.AgentSpec`:
             ``camera``, ``dataset``, ``n_execute``, ``node_spacing_s``, ``close_threshold``,
-            ``lost_distance``, ``search_ahead``, ``subgoal_lead``, ``oracle``).
+            ``lost_distance``, ``search_ahead``, ``subgoal_lead``, ``waypoint_spacing``,
+            ``oracle``).
     """
 
     suite: str = "manipulation"
