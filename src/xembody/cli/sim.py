@@ -94,6 +94,10 @@ def register(subparsers) -> None:
                         "(DART-style; default 0); each step of a drift is flagged in "
                         "traj_data.pkl's 'drift', and training learns the steering back, not "
                         "the drift (sampling.imitate_drift)")
+    p.add_argument("--expert-speed", type=float, metavar="M/S",
+                   help="GNM robots only: the expert cruises at this speed (times a "
+                        "per-episode 0.85-1.1) instead of the robot's own, e.g. 0.35 (the "
+                        "LoCoBot's) for every robot so that a 4 Hz step is as long for each")
     p.add_argument("--sidesteps", type=float, default=0.0, metavar="SHARE",
                    help="GNM robots only: this share of the excursions (0-1) are sidesteps: "
                         "the turn is held, then undone by as long a turn the other way, so the "
@@ -216,7 +220,8 @@ def cmd_record(args) -> int:
 def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
-                        ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps)):
+                        ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps),
+                        ("--expert-speed", args.expert_speed is not None)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
 
@@ -255,7 +260,7 @@ def _record_mobile(args):
                              "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
                  "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
-                 "sidestep_share": args.sidesteps}
+                 "sidestep_share": args.sidesteps, "expert_speed": args.expert_speed}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

@@ -39,6 +39,7 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
                  "--excursions", "1.0", "--sidesteps", "0.5"]) == 0
     info = json.loads((tmp_path / "drift" / "sim_jackal_trail" / "sim_info.json").read_text())
     assert info["excursion_rate"] == 1.0 and info["sidestep_share"] == 0.5
+    assert info["expert_speed"] is None  # the robot's own
     steady, drift = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "drift"))
     # the same seeds and routes, driven another way (a seed whose run failed is not written)
     refs = [{ref.episode_id: ref for ref in r.splits()["train"]} for r in (steady, drift)]
@@ -48,7 +49,7 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
     for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
                                     ("car", "road", "not the car")):
-        for flag in ("--excursions", "--redraws", "--sidesteps"):
+        for flag in ("--excursions", "--redraws", "--sidesteps", "--expert-speed"):
             assert main(["sim", "record", "--embodiment", embodiment, "--task", task,
                          "--episodes", "1", "--out", str(tmp_path / "bad"), flag, "0.2"]) == 2
             err = capsys.readouterr().err

@@ -280,3 +280,20 @@ def test_a_robot_without_a_route_in_the_scene_is_named_not_a_traceback(tmp_path,
     # exit status 2, as for the sim commands' other bad arguments
     assert code == 2 and "error: robot 'car'" in err and "trained in: road" in err
     assert "Traceback" not in err
+
+
+def test_expert_speed_sets_the_step_and_keeps_the_rest_of_the_run():
+    """``expert_speed``: the Jackal driven at the LoCoBot's cruising speed steps about as far
+    per 4 Hz step as the LoCoBot; the same seed's route and look are unchanged."""
+    env = _env("jackal", "indoor")
+    fast = record_trajectory(env, 3)
+    slow = record_trajectory(env, 3, expert_speed=0.35)
+    step = {name: np.linalg.norm(np.diff(run["position"], axis=0), axis=1).mean()
+            for name, run in (("fast", fast), ("slow", slow))}
+    locobot = get_spec("sim_locobot").navigation.metric_waypoint_spacing
+    assert step["slow"] == pytest.approx(locobot, rel=0.2)
+    assert step["fast"] > 1.8 * step["slow"]
+    np.testing.assert_array_equal(fast["images"][0], slow["images"][0])  # same place, same look
+    assert np.linalg.norm(fast["position"][-1] - slow["position"][-1]) < 0.5  # same goal
+    with pytest.raises(ValueError, match="expert_speed: must be > 0 m/s"):
+        NavRecordConfig("jackal", "indoor", expert_speed=0.0)

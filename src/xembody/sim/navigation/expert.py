@@ -42,7 +42,10 @@ class PathFollower:
             ``pose()`` and ``control_rate_hz``), just reset.
         path: ``[N, 2]`` points, metres, roughly evenly spaced.
         rng: the expert's random stream.
-        speed: cruising speed (default: the robot's, times a per-episode factor in 0.85-1.1).
+        speed: cruising speed (default: ``nominal_speed``, times a per-episode factor in
+            0.85-1.1).
+        nominal_speed: m/s the per-episode factor multiplies (default: the robot's own
+            ``speed``); the same random draws either way.
         noise: scale of the operator noise (0: a perfect driver).
         stop_distance: the expert is ``done`` this close to the path's end (default: a third of
             the robot's goal radius).
@@ -59,7 +62,7 @@ class PathFollower:
     def __init__(self, env, path: np.ndarray, rng: np.random.Generator, *,
                  speed: float | None = None, noise: float = 1.0,
                  stop_distance: float | None = None, excursion_rate: float = 0.0,
-                 sidestep_share: float = 0.0):
+                 sidestep_share: float = 0.0, nominal_speed: float | None = None):
         if excursion_rate < 0:
             raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
         if not 0.0 <= sidestep_share <= 1.0:
@@ -70,7 +73,10 @@ class PathFollower:
         self.rng = rng
         self.dt = 1.0 / env.control_rate_hz
         self.path = np.asarray(path, dtype=np.float64)
-        self.speed = speed if speed is not None else robot.speed * rng.uniform(0.85, 1.1)
+        if nominal_speed is not None and not nominal_speed > 0:
+            raise ValueError(f"nominal_speed: must be > 0 m/s, got {nominal_speed}")
+        nominal = robot.speed if nominal_speed is None else nominal_speed
+        self.speed = speed if speed is not None else nominal * rng.uniform(0.85, 1.1)
         self.noise = noise
         self.lookahead = max(0.45, 3.5 * self.speed * self.dt)
         self.stop_distance = stop_distance if stop_distance is not None else robot.goal_radius / 3

@@ -100,6 +100,7 @@ class NavRecordConfig:
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
     sidestep_share: float = 0.0  # the share of excursions that are sidesteps (see .expert)
+    expert_speed: float | None = None  # m/s the expert cruises at; None: the robot's own
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -116,6 +117,8 @@ class NavRecordConfig:
             raise ValueError(f"sidestep_share: must be in [0, 1], got {self.sidestep_share}")
         if self.sidestep_share and not self.excursion_rate:
             raise ValueError("sidestep_share: a share of the excursions; needs excursion_rate > 0")
+        if self.expert_speed is not None and not self.expert_speed > 0:
+            raise ValueError(f"expert_speed: must be > 0 m/s, got {self.expert_speed}")
         if not self.route_spread >= 0:
             raise ValueError(f"route_spread: must be >= 0 m, got {self.route_spread}")
         if self.route_spread and self.runs_per_route < 2:
@@ -132,7 +135,8 @@ class NavRecordConfig:
                                  options=route_options(env, seed, self.runs_per_route),
                                  path_offset=route_offset(seed, self.runs_per_route,
                                                           self.route_spread),
-                                 sidestep_share=self.sidestep_share)
+                                 sidestep_share=self.sidestep_share,
+                                 expert_speed=self.expert_speed)
 
 
 ROUTE_START_NOISE = (0.15, 0.1)  # m, rad: a later run's start off the route's (as map_env's)
@@ -181,11 +185,12 @@ def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
 
 def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
                       options: dict | None = None, path_offset: float = 0.0,
-                      sidestep_share: float = 0.0) -> dict:
+                      sidestep_share: float = 0.0, expert_speed: float | None = None) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second,
     ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``options`` as
     :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m beside the planned path, see
-    :meth:`~.env.NavigationEnv.make_expert`); its 4 Hz frames and true poses.
+    :meth:`~.env.NavigationEnv.make_expert`; ``expert_speed`` m/s its cruising speed instead
+    of the robot's own); its 4 Hz frames and true poses.
 
     Returns ``{"position": float64 [T, 2], "yaw": float64 [T], "speed": float64 [T],
     "images": uint8 [T, H, W, 3], "drift": bool [T - 1], "episode_metadata": {seed, success,
@@ -194,7 +199,7 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
     """
     obs, info = env.reset(seed=seed, options=options)
     expert = env.make_expert(excursion_rate=excursion_rate, path_offset=path_offset,
-                             sidestep_share=sidestep_share)
+                             sidestep_share=sidestep_share, nominal_speed=expert_speed)
     images, poses, speeds, drift = [obs["image"]], [info["pose"]], [0.0], []
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
@@ -227,7 +232,8 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
-            "sidestep_share": config.sidestep_share, "seed_start": seed_start,
+            "sidestep_share": config.sidestep_share, "expert_speed": config.expert_speed,
+            "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
             "episodes": metas}
@@ -266,14 +272,17 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
-                       sidestep_share: float = 0.0, keep_failures: bool = False,
-                       overwrite: bool = False, progress: bool = True) -> Path:
+                       sidestep_share: float = 0.0, expert_speed: float | None = None,
+                       keep_failures: bool = False, overwrite: bool = False,
+                       progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
     data, ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
     layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
-    later run of it drives at most, see :func:`route_offset`); returns the dataset folder.
+    later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
+    expert cruises at instead of the robot's own, e.g. one speed for every robot so that a
+    4 Hz step is the same distance for each); returns the dataset folder.
 
     Each ``traj_data.pkl`` holds, beside GNM's ``position`` and ``yaw``, ``drift`` bool [T]:
     True where the step from frame t to t + 1 was an excursion's held turn (the last entry is
@@ -284,7 +293,8 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate, runs_per_route, route_spread, sidestep_share)
+                             redraw_rate, runs_per_route, route_spread, sidestep_share,
+                             expert_speed)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
