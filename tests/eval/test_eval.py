@@ -1,5 +1,6 @@
 """The closed-loop harness: the expert reaches its own success, chance stays near zero."""
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -38,6 +39,10 @@ def test_expert_agent_reproduces_the_experts_own_success(tmp_path):
 
 def test_random_agent_stays_near_zero():
     results = evaluate(TASKS, AgentSpec("random"), 4, workers=2, seed_start=SEEDS, progress=False)
+    # every setting of the agent, so the row can be run again
+    assert results["agent_spec"] == dataclasses.asdict(AgentSpec("random"))
+    assert results["agent_spec"]["node_spacing_s"] == 1.0
+    assert results["agent_spec"]["waypoint_spacing"] is None
     assert sum(c["successes"] for c in results["tasks"].values()) == 0
 
 

@@ -6,6 +6,7 @@ used for training data (recording seeds count up from 0).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 from collections import defaultdict
@@ -197,7 +198,5 @@ def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict
             "failed_seeds": [r["seed"] for r in rows if not r["success"]],
             "videos": [r["video"] for r in rows if "video" in r],
         }
-    return {"agent": agent.label, "agent_spec": {"kind": agent.kind, "checkpoint": agent.checkpoint,
-                                                  "dataset": agent.dataset, "camera": agent.camera,
-                                                  "oracle": agent.oracle},
-            "tasks": summary}
+    # every setting of the agent (node spacing, waypoint spacing...), so a row can be rerun
+    return {"agent": agent.label, "agent_spec": dataclasses.asdict(agent), "tasks": summary}
