@@ -1,7 +1,8 @@
 """The inference fast path (U-Net plan, precomputed DDPM step, encoder prep) equals the
 reference path (``unet.forward``, ``diffusers.DDPMScheduler.step``, the training modules).
 
-Measured differences are ~1e-6 (float32 GEMMs summing in another order); tolerances are 1e-5.
+Measured differences are ~1e-6 (float32 GEMMs summing in another order); tolerances are 1e-5
+(5e-5 for a whole ten-step sampling run).
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from xembody.models.unet_inference import UnetPlan
 from xembody.models.unet_workspace import cached_workspaces, workspace
 
 ATOL = 1e-5
+# A whole sampling run chains ten denoising steps; epsilon prediction divides by
+# sqrt(alpha_bar) on the way to x0, so one step's round-off grows: measured up to 1.25e-5
+# (cpu-tiny, batch 2 x 3 samples, 2026-12-24 on a 2-core AVX-512 VM). A wrong step differs by
+# orders more.
+SAMPLING_ATOL = 5e-5
 
 
 @pytest.mark.parametrize("prediction", ["epsilon", "sample"])
@@ -170,7 +176,7 @@ def test_fast_sampling_equals_the_reference_loop_for_a_fixed_seed(preset, predic
     assert ref.shape == (batch, samples, 8, 7)
     assert (ref[:, 1:] != ref[:, :1]).any() or samples == 1  # samples differ: noise per sample
     for impl in ("unet-plan", "fast"):
-        assert (outs[impl] - ref).abs().max() < ATOL, impl
+        assert (outs[impl] - ref).abs().max() < SAMPLING_ATOL * max(1.0, ref.abs().max().item()), impl
         assert torch.equal(next_draw[impl], next_draw["reference"]), impl  # same draws
 
 
