@@ -49,10 +49,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record(data: Path, reach: int, nav: int, car: int,
-           runs_per_route: int = 1) -> tuple[Path, list[dict]]:
+def record(data: Path, reach: int, nav: int, car: int, runs_per_route: int = 1):
     """Record the mixture (skipping datasets already there) and write the demo's configs;
-    returns the training config and the mixture's datasets. ``runs_per_route`` > 1 records
+    returns the training config, the mixture's datasets and the demo plan. ``runs_per_route`` > 1 records
     the LoCoBot runs as groups driving one route each (with ``places.json``), which place
     goals need."""
     from xembody import demo
@@ -67,7 +66,7 @@ def record(data: Path, reach: int, nav: int, car: int,
                            excursion_rate=plan.nav_excursion_rate,
                            runs_per_route=runs_per_route, progress=False)
     datasets = demo._record(plan, data / "data")
-    return demo._configs(plan, data, datasets), datasets
+    return demo._configs(plan, data, datasets), datasets, plan
 
 
 # Run under the old code's PYTHONPATH: that code's own demo configs for the same recording
@@ -84,15 +83,17 @@ print(demo._configs(plan, Path(sys.argv[1]), json.loads(sys.argv[2])))
 """
 
 
-def old_config(data: Path, datasets: list[dict], old_src: Path) -> Path:
+def old_config(data: Path, datasets: list[dict], plan, old_src: Path) -> Path:
     """The demo's training config as the old code wrote it (its model and sampling settings),
-    reading this run's recording: today's loop is that code with that config."""
+    reading this run's recording, at ``plan``'s steps and batch: today's loop is that code
+    with that config."""
     out = data / "old"
     out.mkdir(exist_ok=True)
     if not (out / "data").exists():
         (out / "data").symlink_to(data / "data")
     done = subprocess.run([sys.executable, "-c", OLD_CONFIGS, str(out), json.dumps(datasets),
-                           "100", "64"], capture_output=True, text=True,
+                           str(plan.train_steps), str(plan.batch_size)],
+                          capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(old_src)})
     if done.returncode != 0:
         raise SystemExit(f"--old-src {old_src}: could not write its demo configs\n{done.stderr[-2000:]}")
@@ -278,8 +279,8 @@ def main() -> None:
     data = args.data or Path(tempfile.mkdtemp(prefix="xembody-train-loop-"))
     os.environ.setdefault("XEMBODY_CACHE_DIR", str(data / "cache"))
     t0 = time.perf_counter()
-    config, datasets = record(data, args.reach, args.nav, args.car, args.runs_per_route)
-    config_old = old_config(data, datasets, args.old_src) if args.old_src else None
+    config, datasets, plan = record(data, args.reach, args.nav, args.car, args.runs_per_route)
+    config_old = old_config(data, datasets, plan, args.old_src) if args.old_src else None
     print(f"recording and configs in {data} ({time.perf_counter() - t0:.0f} s); cache "
           f"{os.environ['XEMBODY_CACHE_DIR']}", flush=True)
     rows = []
