@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import simplejpeg
 from PIL import Image, UnidentifiedImageError
 
 
@@ -29,21 +30,46 @@ class DataError(ValueError):
 MAX_FRAME_PIXELS = 50_000_000
 
 
+_JPEG_MAGIC = b"\xff\xd8"
+# JPEG colour spaces libjpeg-turbo converts to RGB itself, as PIL's convert("RGB") does
+# (grey replicated to three channels); CMYK/YCCK JPEGs go through PIL.
+_TURBO_COLORSPACES = ("Gray", "YCbCr", "RGB")
+
+
+def _refuse_size(width: int, height: int, where: str) -> None:
+    if width * height > MAX_FRAME_PIXELS:
+        raise DataError(f"{where}: image of {width} x {height} pixels is over the limit "
+                        f"of {MAX_FRAME_PIXELS:,} pixels for a camera frame; refusing "
+                        "to decode it")
+
+
 def decode_image_bytes(data: bytes, where: str) -> np.ndarray:
     """Decode JPEG/PNG bytes to uint8 RGB ``[H, W, 3]``.
 
     ``where`` names the file, episode and key for the error message. Raises DataError for
     undecodable bytes and for images over :data:`MAX_FRAME_PIXELS` (checked from the header,
     before decoding).
-    """
 
+    JPEGs are decoded by libjpeg-turbo through simplejpeg: the same library and settings as
+    PIL's decoder (the same pixels, tested on TFDS- and GNM-written files), without PIL's
+    per-image Python header parsing and its two copies, which took two thirds of a 128 px
+    frame's decode. Anything simplejpeg does not take (PNG, CMYK JPEGs, damaged files) goes
+    through PIL, whose error is the one reported.
+    """
+    if data[:2] == _JPEG_MAGIC:
+        try:
+            height, width, colorspace, _ = simplejpeg.decode_jpeg_header(data)
+        except ValueError:
+            colorspace = None
+        if colorspace in _TURBO_COLORSPACES:
+            _refuse_size(width, height, where)
+            try:
+                return simplejpeg.decode_jpeg(data, colorspace="RGB")
+            except ValueError:
+                pass  # a damaged scan: PIL names the error (or decodes what it can, as before)
     try:
         with Image.open(io.BytesIO(data)) as img:
-            width, height = img.size
-            if width * height > MAX_FRAME_PIXELS:
-                raise DataError(f"{where}: image of {width} x {height} pixels is over the limit "
-                                f"of {MAX_FRAME_PIXELS:,} pixels for a camera frame; refusing "
-                                "to decode it")
+            _refuse_size(*img.size, where)
             return np.asarray(img.convert("RGB"))
     except DataError:
         raise
