@@ -13,6 +13,7 @@ import pytest
 
 from xembody.data.episode import DataError, EncodedFrames
 from xembody.data.formats import reader_class
+from xembody.data.formats import rlds as rlds_module
 from xembody.data.formats.rlds import RldsReader
 from xembody.data.formats.tf_example import parse_example, serialize_example
 from xembody.data.formats.tfrecord import iter_records, write_records
@@ -390,3 +391,52 @@ def test_missing_json_files(tmp_path):
     assert not RldsReader.can_read(folder)
     with pytest.raises(DataError, match=r"dataset_info.json: missing"):
         RldsReader(folder)
+
+
+# -- frame reads by position -------------------------------------------------------------------
+
+
+def test_a_cameras_second_read_fetches_only_the_frames_asked_for(monkeypatch):
+    reader = RldsReader(BRIDGE)
+    refs = reader.splits()["train"]
+    first = {ref.index: {cam: reader.read_camera(ref, cam) for cam in reader.read(ref).images}
+             for ref in refs}
+
+    def no_record(*args, **kwargs):
+        raise AssertionError("read the whole record again")
+
+    monkeypatch.setattr(rlds_module, "read_record_at", no_record)
+    for ref in refs:
+        for camera, frames in first[ref.index].items():
+            again = reader.read_camera(ref, camera)
+            assert len(again) == len(frames) == ref.length
+            assert again.where == frames.where
+            assert [again.encoded(t) for t in range(ref.length)] == \
+                   [frames.encoded(t) for t in range(ref.length)]
+            np.testing.assert_array_equal(again[ref.length - 1], frames[ref.length - 1])
+
+
+def test_frame_positions_are_forgotten_oldest_first(monkeypatch):
+    monkeypatch.setattr(rlds_module, "FRAME_SPANS_KEPT", 1)
+    reader = RldsReader(BRIDGE)
+    a, b = reader.splits()["train"][:2]
+    camera = next(iter(reader.read(a).images))
+    expected = reader.read_camera(a, camera).encoded(0)
+    reader.read_camera(b, camera)
+    assert len(reader._frame_spans) == 1
+    assert reader.read_camera(a, camera).encoded(0) == expected  # read again from the record
+
+
+def test_a_shard_changed_after_its_frames_were_located_is_refused(tmp_path):
+    folder = _copy_bridge(tmp_path)
+    reader = RldsReader(folder)
+    ref = reader.splits()["train"][0]
+    camera = next(iter(reader.read(ref).images))
+    reader.read_camera(ref, camera)
+    frames = reader.read_camera(ref, camera)  # by position from now on
+    assert frames.encoded(0)[:2] == b"\xff\xd8"
+    shard = folder / BRIDGE_SHARD
+    shard.write_bytes(shard.read_bytes() + b"\0" * 16)
+    with pytest.raises(DataError, match="changed on disk after this process read it") as err:
+        frames.encoded(0)
+    assert str(shard) in str(err.value)

@@ -21,6 +21,8 @@ every record of the split as ``dataset_info.json`` declares them, so ids stay st
 from __future__ import annotations
 
 import json
+import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -53,13 +55,47 @@ from xembody.data.formats.tfds_features import (
     parse_features_json,
     shard_file_names,
 )
-from xembody.data.formats.tfrecord import iter_indexed_records, read_record_at
+from xembody.data.formats.tfrecord import HEADER_SIZE, iter_indexed_records, read_record_at
 
+# episode cameras whose frame positions a reader keeps (16 bytes a frame: ~40 MB for 65,536
+# episodes of 40 steps); the oldest is forgotten first
+FRAME_SPANS_KEPT = 65_536
 _PREFERRED_COUNT = {FLOAT_LIST: 0, INT64_LIST: 1, BYTES_LIST: 2}  # cheapest value count first
 
 CAMERA_EXPECTED = "a uint8 Image feature [H, W, 3] (JPEG or PNG) for a camera"
 STEP_EXPECTED = ("a Tensor / Scalar / Text feature with encoding 'none', a static shape and one of "
                  f"the dtypes {', '.join(TENSOR_DTYPES)}")
+
+
+class _FileSlices:
+    """The encoded frames of one episode camera as ``(start, stop)`` byte spans of a shard file:
+    ``len`` and ``[t]`` (bytes), each read with one ``pread``."""
+
+    def __init__(self, path: Path, spans: np.ndarray, fingerprint: tuple[int, int], where: str):
+        self._path, self._spans, self._fingerprint, self._where = path, spans, fingerprint, where
+
+    def __len__(self) -> int:
+        return len(self._spans)
+
+    def __getitem__(self, t: int) -> bytes:
+        start, stop = (int(v) for v in self._spans[t])
+        try:
+            fd = os.open(self._path, os.O_RDONLY)
+        except OSError as exc:
+            raise DataError(f"{self._where} frame {t}: cannot open {self._path}: {exc}") from exc
+        try:
+            stat = os.fstat(fd)
+            if (stat.st_size, stat.st_mtime_ns) != self._fingerprint:
+                raise DataError(f"{self._path}: changed on disk after this process read it "
+                                f"(size {self._fingerprint[0]} -> {stat.st_size} bytes); "
+                                f"frame {t} of {self._where} is not read from the new file")
+            data = os.pread(fd, stop - start, start)
+        finally:
+            os.close(fd)
+        if len(data) != stop - start:
+            raise DataError(f"{self._where} frame {t}: {len(data)} of {stop - start} bytes at "
+                            f"offset {start} of {self._path}")
+        return data
 
 
 class _Fields(dict):
@@ -120,6 +156,8 @@ class RldsReader(DatasetReader):
             raise DataError(f"{self.path}: an unfinished (interrupted or ongoing) write; not read")
         features_path, info_path = self.path / FEATURES_FILE, self.path / INFO_FILE
         self._features_path = features_path
+        # (shard name, record offset, feature path) -> (file spans [T, 2], (size, mtime_ns))
+        self._frame_spans: OrderedDict[tuple, tuple[np.ndarray, tuple[int, int]]] = OrderedDict()
         self._all_leaves = parse_features_json(_load_json(features_path), str(features_path))
         # the leaves every record is checked and read for; unreadable ones are only reported
         self._leaves = [leaf for leaf in self._all_leaves if leaf.readable]
@@ -273,8 +311,8 @@ class RldsReader(DatasetReader):
 
     # -- reading -------------------------------------------------------------------------------
 
-    def _record(self, ref: EpisodeRef) -> tuple[bytes, str]:
-        """The episode's record payload and its location string for error messages."""
+    def _locate(self, ref: EpisodeRef) -> tuple[Path, int, int | None]:
+        """(shard path, byte offset of the record, record index or None) of ``ref``."""
         try:
             shard, offset, index = ref.locator[0], int(ref.locator[1]), ref.locator[2:3]
         except (IndexError, TypeError, ValueError):
@@ -282,27 +320,58 @@ class RldsReader(DatasetReader):
                 f"{self.path}: episode {ref.episode_id}: bad locator {ref.locator!r} "
                 "(expected (shard file, byte offset[, record index]))"
             ) from None
-        index = int(index[0]) if index else None
-        path = self.path / shard
+        return self.path / shard, offset, (int(index[0]) if index else None)
+
+    def _record(self, ref: EpisodeRef) -> tuple[bytes, str]:
+        """The episode's record payload and its location string for error messages."""
+        path, offset, index = self._locate(ref)
         return read_record_at(path, offset, index=index), _where(path, index, offset)
 
     def read_camera(self, ref: EpisodeRef, camera: str) -> EncodedFrames:
         """The JPEG/PNG bytes of one step image feature; no other feature of the record is
-        decoded (the record's CRC is still checked). ``camera`` is the step key
-        (``observation/image_0``)."""
-        payload, where = self._record(ref)
+        decoded. ``camera`` is the step key (``observation/image_0``).
+
+        The first call for an episode's camera reads and CRC-checks the whole record and keeps
+        where each frame's bytes lie in the shard file (16 bytes a frame, up to
+        :data:`FRAME_SPANS_KEPT` episode cameras a process); later calls return frames that
+        read only the bytes of the frames asked for, which is what a sampler drawing one or
+        two frames of a random episode per sample needs. Such a frame read checks that the
+        file still has the size and modification time it had (DataError naming the file if
+        not), as the record's CRC is not read again.
+        """
+        leaf = self._camera_leaf(ref, camera)
+        path, offset, index = self._locate(ref)
+        key = (path.name, offset, leaf.path)
+        located = self._frame_spans.get(key)
+        where = f"{_where(path, index, offset)} key '{leaf.path}'"
+        if located is not None:
+            self._frame_spans.move_to_end(key)
+            return EncodedFrames(_FileSlices(path, *located, where), where)
+        payload, record_where = self._record(ref)
+        feature = self._step_feature(payload, leaf, ref, record_where)
+        values = feature.values()
+        stat = path.stat()
+        spans = np.asarray(feature.byte_spans(), dtype=np.int64).reshape(-1, 2)
+        spans += offset + HEADER_SIZE  # payload positions -> file positions
+        self._frame_spans[key] = (spans, (stat.st_size, stat.st_mtime_ns))
+        while len(self._frame_spans) > FRAME_SPANS_KEPT:
+            self._frame_spans.popitem(last=False)
+        return EncodedFrames(values, where)
+
+    def _camera_leaf(self, ref: EpisodeRef, camera: str) -> FeatureLeaf:
         leaf = next((leaf for leaf in self._leaves if leaf.camera and leaf.key == camera), None)
-        if leaf is None:
-            unused = next((leaf for leaf in self._all_leaves
-                           if leaf.step and leaf.unused and leaf.key == camera), None)
-            if unused is not None:
-                raise DataError(self._unused_message(unused, f"{where}: episode {ref.episode_id}",
-                                                     CAMERA_EXPECTED))
-            cameras = sorted(leaf.key for leaf in self._leaves if leaf.camera)
-            raise DataError(f"{where}: episode {ref.episode_id}: key '{camera}': missing camera; "
-                            f"available: {cameras}")
-        return EncodedFrames(self._step_images(payload, leaf, ref, where),
-                             f"{where} key '{leaf.path}'")
+        if leaf is not None:
+            return leaf
+        path, offset, index = self._locate(ref)
+        where = _where(path, index, offset)
+        unused = next((leaf for leaf in self._all_leaves
+                       if leaf.step and leaf.unused and leaf.key == camera), None)
+        if unused is not None:
+            raise DataError(self._unused_message(unused, f"{where}: episode {ref.episode_id}",
+                                                 CAMERA_EXPECTED))
+        cameras = sorted(leaf.key for leaf in self._leaves if leaf.camera)
+        raise DataError(f"{where}: episode {ref.episode_id}: key '{camera}': missing camera; "
+                        f"available: {cameras}")
 
     def read_image_feature(self, ref: EpisodeRef, key: str) -> TfdsImageFrames:
         """Any Image step feature (``key`` without the steps prefix, e.g.
@@ -319,24 +388,25 @@ class RldsReader(DatasetReader):
             images = sorted(leaf.key for leaf in self._leaves if leaf.step and leaf.kind == "image")
             raise DataError(f"{where}: episode {ref.episode_id}: key '{key}': no Image step "
                             f"feature of that name; image features: {images}")
-        return TfdsImageFrames(self._step_images(payload, leaf, ref, where), leaf,
+        return TfdsImageFrames(self._step_feature(payload, leaf, ref, where).values(), leaf,
                                f"{where} key '{leaf.path}'")
 
     @staticmethod
-    def _step_images(payload: bytes, leaf: FeatureLeaf, ref: EpisodeRef, where: str) -> list:
-        """The encoded frames of image feature ``leaf`` in one record, parsing only that
-        feature; DataError when it is missing, of another kind, or not one per step."""
+    def _step_feature(payload: bytes, leaf: FeatureLeaf, ref: EpisodeRef,
+                      where: str) -> RawFeature:
+        """Image feature ``leaf`` of one record, located (parsing only that feature); DataError
+        when it is missing, of another kind, or not one per step."""
         feature = parse_example_lazy(payload, where).get(leaf.path)
         if feature is None:
             raise DataError(f"{where}: key '{leaf.path}' missing (features.json declares it)")
         if feature.kind != leaf.list_kind:
             raise DataError(f"{where}: key '{leaf.path}': stored as {feature.kind}, expected "
                             f"{leaf.list_kind} for a {leaf.dtype} {leaf.kind}")
-        values = feature.values()
-        if len(values) != ref.length:
-            raise DataError(f"{where}: key '{leaf.path}': {len(values)} frames, the index says "
+        count = feature.count()
+        if count != ref.length:
+            raise DataError(f"{where}: key '{leaf.path}': {count} frames, the index says "
                             f"{ref.length} steps (was the file rewritten after indexing?)")
-        return values
+        return feature
 
     def read(self, ref: EpisodeRef) -> Episode:
         payload, where = self._record(ref)

@@ -207,11 +207,18 @@ class RawFeature:
             )
         return nbytes // 4
 
+    def byte_spans(self) -> list[tuple[int, int]]:
+        """``(start, stop)`` in the payload of each value of a bytes list, in order, so that a
+        reader can later fetch one value from the file without the rest of the record."""
+        if self.kind != BYTES_LIST:
+            raise ValueError(f"{self._where}: byte_spans of a {self.kind}; only bytes lists")
+        return [(start, stop) for wire, start, stop in self._items() if wire == _LEN]
+
     def values(self) -> list[bytes] | np.ndarray:
         """Decode: ``list[bytes]``, or a float32 / int64 array (possibly a read-only view)."""
         buf = self._buf
         if self.kind == BYTES_LIST:
-            return [bytes(buf[start:stop]) for wire, start, stop in self._items() if wire == _LEN]
+            return [bytes(buf[start:stop]) for start, stop in self.byte_spans()]
         chunks = []
         if self.kind == FLOAT_LIST:
             for wire, start, stop in self._items():
