@@ -10,7 +10,7 @@ import pytest
 
 from xembody.cli.main import main
 from xembody.eval.agents import AgentSpec
-from xembody.eval.mobile import pose_to_node_distances, route_progress
+from xembody.eval.mobile import localized_share, pose_to_node_distances, route_progress
 from xembody.eval.report import write_report
 from xembody.eval.run import evaluate
 from xembody.eval.suites import EvalTask, select_tasks, suite_tasks
@@ -93,6 +93,7 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
         cell = expert["tasks"][key]
         assert cell["success_rate"] == 1.0 and cell["collisions_per_episode"] == 0, key
     assert all(expert["tasks"][t.key]["route_progress"] == 1.0 for t in nav)
+    assert all(expert["tasks"][t.key]["localized_share"] == 1.0 for t in nav)
     trace = [json.loads(line) for line in
              (tmp_path / "traces/expert/locobot_eval_hallway_seed100000.jsonl").read_text().splitlines()]
     nodes = len(json.loads((tmp_path / "maps/locobot_eval_hallway_32px/map.json").read_text())["nodes"])
@@ -117,6 +118,7 @@ def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):
     table = write_report([expert, chance], tmp_path, title="nav")
     md = Path(table["table"]).read_text()
     assert "| expert |" in md and "| random |" in md and "egg_pick" in md and "route 100%" in md
+    assert "loc. 100%" in md
     # the paper's navigation figure: one group per robot
     assert table["plots"]["navigation_by_robot"] == "navigation_by_robot.png"
     assert (tmp_path / "navigation_by_robot.png").stat().st_size > 5000
@@ -180,3 +182,10 @@ def test_route_progress_counts_the_furthest_node_passed_in_order():
     assert route_progress(to_nodes[:1], radius_m=0.5) == 0.0
     assert route_progress(to_nodes[:2], radius_m=0.5) == 0.0
     assert route_progress(to_nodes, radius_m=0.5) == pytest.approx(0.6)
+
+
+def test_localized_share_counts_the_steps_near_the_robots_node():
+    rows = [{"node": n, "true_node": t} for n, t in [(0, 1), (0, 8), (0, 9), (20, 100), (96, 100)]]
+    assert localized_share(rows) == pytest.approx(3 / 5)  # 1, 8 and 4 nodes off; 9 and 80 not
+    assert localized_share(rows, tolerance=0) == 0.0
+    assert np.isnan(localized_share([]))

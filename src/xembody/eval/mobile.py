@@ -187,10 +187,26 @@ def navigation_episode(embodiment: str, scene: str, spec: AgentSpec, seed: int, 
     success = bool(result["success"])
     to_nodes = pose_to_node_distances(poses, topomap.poses)
     frames = navigation_video_frames(runner.frames, steps, topomap) if record else []
+    trace = navigation_trace(steps, poses, to_nodes)
     return {"success": success, "collisions": int(result.get("collisions", 0)),
             "steps": int(result["steps"]), "progress": 1.0 if success else route_progress(to_nodes),
-            "trace": navigation_trace(steps, poses, to_nodes),
+            "localized": localized_share(trace), "trace": trace,
             "frames": frames, "fps": topomap.rate_hz}
+
+
+LOCALIZED_NODES = 8  # 2 s of route at the maps' 4 Hz: two followed nodes at the default 1 s
+
+
+def localized_share(trace: list[dict], tolerance: int = LOCALIZED_NODES) -> float:
+    """Share of a run's navigator steps whose localized node lies within ``tolerance`` recorded
+    nodes of the map node nearest the robot (``trace`` as :func:`navigation_trace` writes it).
+
+    A run can reach the goal with the navigator lost, by following the corridor it is in; this
+    says whether the map guided it. NaN for an empty trace.
+    """
+    if not trace:
+        return float("nan")
+    return float(np.mean([abs(row["node"] - row["true_node"]) <= tolerance for row in trace]))
 
 
 VIDEO_SCALE = 3  # 64 px frames are too small to read; nearest-neighbour keeps the pixels

@@ -34,6 +34,8 @@ def markdown_table(results: list[dict]) -> str:
                 cell += f", coll. {t['collisions_per_episode']:.2f}"
             if "route_progress" in t:
                 cell += f", route {100 * t['route_progress']:.0f}%"
+            if "localized_share" in t:
+                cell += f", loc. {100 * t['localized_share']:.0f}%"
             cells.append(cell)
         mean = f"{100 * sum(rates) / len(rates):.0f}%" if rates else "-"
         lines.append(f"| {r['agent']} | " + " | ".join(cells) + f" | {mean} |")
@@ -42,7 +44,8 @@ def markdown_table(results: list[dict]) -> str:
     lines.append(f"Success rate over {'/'.join(map(str, sorted(episodes)))} seeded episodes per "
                  "cell, with its 95% Wilson interval; coll. = collision events per episode; "
                  "route = mean share of the map's route driven (the furthest node passed "
-                 "within 0.5 m).")
+                 "within 0.5 m); loc. = share of the navigator's steps localized within 8 map "
+                 "nodes (2 s of route) of the robot, whether or not the run succeeds.")
     return "\n".join(lines)
 
 

@@ -176,7 +176,8 @@ def _phase_rows(tasks: tuple[EvalTask, ...], episodes: list[dict]):
 
 def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict]) -> dict:
     """Per task: success rate with its 95% Wilson interval, collisions and steps per episode,
-    and for navigation the mean route progress (:func:`~xembody.eval.mobile.route_progress`)."""
+    and for navigation the mean route progress (:func:`~xembody.eval.mobile.route_progress`)
+    and the mean share of steps localized (:func:`~xembody.eval.mobile.localized_share`)."""
     tasks, episodes = _phase_rows(tasks, episodes)
     by_task = defaultdict(list)
     for e in episodes:
@@ -195,6 +196,8 @@ def aggregate(tasks: tuple[EvalTask, ...], agent: AgentSpec, episodes: list[dict
             "steps_per_episode": float(np.mean([r["steps"] for r in rows])) if n else 0.0,
             **({"route_progress": float(np.mean([r["progress"] for r in rows]))}
                if n and all("progress" in r for r in rows) else {}),
+            **({"localized_share": float(np.nanmean([r["localized"] for r in rows]))}
+               if n and all("localized" in r for r in rows) else {}),
             "failed_seeds": [r["seed"] for r in rows if not r["success"]],
             "videos": [r["video"] for r in rows if "video" in r],
         }
