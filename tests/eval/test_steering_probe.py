@@ -46,7 +46,10 @@ class StraightOnPolicy:
         self.calls += 1
         steps = 0.087 * np.arange(1, 9)
         chunk = np.stack([steps, np.zeros(8)], axis=1)
-        return SimpleNamespace(waypoints=np.tile(chunk, (1, num_samples, 1, 1)))
+        # its distance: the mean grey-level difference of the view and the goal image
+        difference = np.abs(obs_history[:, -1].astype(float) - goal.astype(float)).mean()
+        return SimpleNamespace(waypoints=np.tile(chunk, (1, num_samples, 1, 1)) if num_samples
+                               else None, distance=np.array([difference]))
 
 
 def test_a_head_that_drives_straight_on_recovers_nothing_and_the_oracle_steers_back():
@@ -54,7 +57,7 @@ def test_a_head_that_drives_straight_on_recovers_nothing_and_the_oracle_steers_b
     config = SteeringProbeConfig(scene="calibration", place_stride=12, yaw_offsets=(-0.3, 0.3),
                                  lateral_offsets=(-0.2, 0.2), samples=2)
     result = probe_steering(policy, config, progress=False)
-    assert result["poses"] > 0 and policy.calls == result["poses"]
+    assert result["poses"] > 0 and policy.calls == 2 * result["poses"]  # waypoints, distance
     assert result["poses"] + result["skipped_in_walls"] == 4 * len(
         {r["node"] for r in result["rows"]})
     assert result["policy"]["yaw_gain"] == pytest.approx(0.0, abs=1e-12)
@@ -86,3 +89,19 @@ def test_cli_probe_steering_runs_a_checkpoint(trained, tmp_path, capsys):
     assert "steering probe: locobot in calibration" in capsys.readouterr().out
     result = json.loads(out.read_text())
     assert result["poses"] > 0 and np.isfinite(result["policy"]["yaw_gain"])
+
+
+def test_the_distance_to_the_robots_own_node_is_read_per_offset():
+    """A turned or shifted camera sees the node's place differently: a pixel-difference
+    "head" reads it further than from the route itself, and the table says so."""
+    config = SteeringProbeConfig(scene="calibration", place_stride=12,
+                                 yaw_offsets=(-0.35, 0.0, 0.35), lateral_offsets=(0.0,), samples=1)
+    result = probe_steering(StraightOnPolicy(), config, progress=False)
+    cells = {c["yaw"]: c for c in result["here_by_offset"]}
+    assert set(cells) == {-0.35, 0.0, 0.35}
+    assert sum(c["poses"] for c in cells.values()) == result["poses"]
+    assert cells[0.0]["median"] < cells[0.35]["median"] and cells[0.0]["median"] < cells[-0.35]["median"]
+    assert all(np.isfinite(r["here_distance"]) for r in result["rows"])
+    text = format_steering(result)
+    assert "reading of the node the robot is at" in text
+    assert re.search(r"\+0\.00 m\s+\d+\.\d\s+\d+\.\d\s+\d+\.\d", text)

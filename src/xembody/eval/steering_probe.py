@@ -17,6 +17,10 @@ probe measures that recovery directly, without the navigator:
    A robot turned left (yaw > 0) must steer right (y < 0), so both gains are negative for a head
    that recovers; ``recovery`` is the policy's gain over the oracle's (1 = steers back as the
    route asks, 0 = drives straight on whatever it sees).
+5. From the same poses, the distance head's reading to the map node the robot was placed at
+   (``here``): 0 is the truth for every offset. Its median per offset says how far off the
+   route the head still recognises the place, which is what keeps a map navigator localized
+   while the robot wobbles (docs/eval.md, "Does the map guide the runs?").
 """
 
 from __future__ import annotations
@@ -148,10 +152,13 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
                             mine = np.asarray(out.waypoints[0]).mean(axis=0)
                             truth = oracle.predict(history[None], goal[None], dataset="oracle",
                                                    num_samples=1).waypoints[0, 0]
+                            here = policy.predict(history[None], topomap.images[node][None],
+                                                  dataset=dataset, num_samples=0).distance
                             rows.append({"layout_seed": layout, "node": int(node),
                                          "yaw": float(yaw), "lateral": float(lateral),
                                          "policy_y": float(mine[-1, 1]),
-                                         "oracle_y": float(truth[-1, 1])})
+                                         "oracle_y": float(truth[-1, 1]),
+                                         "here_distance": float(np.asarray(here).reshape(-1)[0])})
                     if bar is not None:
                         bar.update(1)
             finally:
@@ -169,7 +176,18 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
             "goal_ahead": config.goal_ahead, "poses": len(rows),
             "skipped_in_walls": skipped, "policy": mine,
             "oracle": truth, "recovery": mine["yaw_gain"] / truth["yaw_gain"]
-            if truth["yaw_gain"] else float("nan"), "rows": rows}
+            if truth["yaw_gain"] else float("nan"),
+            "here_by_offset": here_by_offset(rows), "rows": rows}
+
+
+def here_by_offset(rows: list[dict]) -> list[dict]:
+    """Median ``here_distance`` (steps; 0 is the truth) per (yaw, lateral) offset of ``rows``,
+    sorted by offset: ``[{"yaw", "lateral", "median", "poses"}]``."""
+    groups: dict[tuple[float, float], list[float]] = {}
+    for r in rows:
+        groups.setdefault((r["yaw"], r["lateral"]), []).append(r["here_distance"])
+    return [{"yaw": yaw, "lateral": lateral, "median": float(np.median(v)), "poses": len(v)}
+            for (yaw, lateral), v in sorted(groups.items())]
 
 
 def format_steering(result: dict) -> str:
@@ -186,4 +204,16 @@ def format_steering(result: dict) -> str:
                      f"{g['bias']:>+10.3f}")
     lines.append(f"recovery (policy's yaw gain / oracle's): {result['recovery']:.2f} "
                  "(1 = steers back as the route asks, 0 = straight on)")
+    cells = {(c["yaw"], c["lateral"]): c["median"] for c in result.get("here_by_offset", [])}
+    if cells:
+        yaws = sorted({y for y, _ in cells})
+        laterals = sorted({v for _, v in cells})
+        lines.append("distance head's reading of the node the robot is at (steps, 0 = right), "
+                     "median per offset:")
+        corner = "aside / yaw"
+        lines.append(f"{corner:<14}" + "".join(f"{np.degrees(y):>+8.0f}°" for y in yaws))
+        for lateral in laterals:
+            lines.append(f"{lateral:>+10.2f} m   " + "".join(
+                f"{cells[(y, lateral)]:>9.1f}" if (y, lateral) in cells else f"{'-':>9}"
+                for y in yaws))
     return "\n".join(lines)
