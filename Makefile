@@ -49,7 +49,7 @@ bench: $(STAMP)
 # image lacks in .whl/ (for GPU_PYTHON, default 3.12); carry .whl/ there and run
 # `bash benchmarks/gpu_check.sh` (the CUDA tests and the GPU benchmarks, see that file).
 GPU_PYTHON ?= 3.12
-GPU_WHEELS := diffusers==0.43.0 importlib_metadata==10.2.0 google-crc32c==1.9.1 av==18.1.1
+GPU_WHEELS := diffusers==0.43.0 importlib_metadata==10.2.0 google-crc32c==1.9.1 simplejpeg==1.9.0 av==18.1.1
 gpu-wheels: $(STAMP)
 	$(BIN)/pip download --quiet --no-deps --only-binary=:all: --python-version $(GPU_PYTHON) \
 		--implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \

@@ -25,7 +25,8 @@ export PYTHONPATH=$PWD:$PWD/src:${PYTHONPATH:-}
 import importlib, sys
 import torch
 missing = [m for m in ("numpy", "yaml", "PIL", "tqdm", "safetensors", "diffusers",
-                       "efficientnet_pytorch", "google_crc32c", "av", "pyarrow", "tensorboard",
+                       "efficientnet_pytorch", "google_crc32c", "simplejpeg", "av", "pyarrow",
+                       "tensorboard",
                        "pytest")
            if importlib.util.find_spec(m) is None]
 print("python", sys.version.split()[0], "torch", torch.__version__, "cuda", torch.version.cuda)
