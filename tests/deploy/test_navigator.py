@@ -428,3 +428,33 @@ def test_waypoints_follow_the_first_sample_or_the_samples_mean(scripted):
     assert step.waypoints.shape == (8, 8, 2)  # every sample is still reported
     with pytest.raises(ConfigError, match=r"waypoints: expected one of \['first', 'mean'\]"):
         NavigatorConfig(dataset="nav", waypoints="median")
+
+
+def test_view_shifts_find_a_turned_view_of_a_node_and_aim_at_the_unshifted_image(scripted):
+    from xembody.data.augment import shift_frames
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (8, 8, 3), dtype=np.uint8) for _ in range(6)]
+    topomap = TopologicalMap(images=images, camera="image", rate_hz=1.0)
+    view = shift_frames(images[3][None], 0, 2)[0]  # node 3's place, the camera turned a little
+
+    def exact_match(obs, goal):  # a head that knows a place only from its exact view
+        return np.where((goal == obs[:, -1]).all(axis=(1, 2, 3)), 0.0, 10.0)
+
+    plain = TopologicalNavigator(scripted(distance_fn=exact_match), topomap,
+                                 NavigatorConfig(dataset="nav"))
+    assert [plain.step(view).node for _ in range(3)] == [0, 0, 0]
+    policy = scripted(distance_fn=exact_match)
+    nav = TopologicalNavigator(policy, topomap,
+                               NavigatorConfig(dataset="nav", view_shift_max=2, view_shift_step=2))
+    assert nav.view_shifts == [-2, 0, 2]
+    steps = [nav.step(view) for _ in range(3)]
+    assert [s.node for s in steps] == [0, 3, 3]  # patience 2, then node 3 reads 0
+    assert steps[-1].distances[3] == 0.0 and steps[-1].distances[0] == 10.0
+    calls = distance_calls(policy)
+    assert len(calls) == 3 and len(calls[0]["goal"]) == 3 * 5  # 3 shifts x 5 candidates, one call
+    waypoint_goal = policy.calls[-1]["goal"][0]
+    assert policy.calls[-1]["num_samples"] > 0
+    assert any(np.array_equal(waypoint_goal, image) for image in images)  # never shifted
+    with pytest.raises(ConfigError, match="view_shift_max"):
+        NavigatorConfig(dataset="nav", view_shift_max=-1)

@@ -79,6 +79,8 @@ def test_task_filter_keeps_the_named_tasks_and_names_a_wrong_one(capsys):
     assert code == 1 and "--lost-distance: must be > 0 steps" in capsys.readouterr().err
     code = main(["eval", "--agent", "random", "--suite", "navigation", "--search-ahead", "0"])
     assert code == 1 and "--search-ahead: must be >= 1 node" in capsys.readouterr().err
+    code = main(["eval", "--agent", "random", "--suite", "navigation", "--view-shift-max", "-4"])
+    assert code == 1 and "--view-shift-max: must be >= 0 pixels" in capsys.readouterr().err
 
 
 def test_navigation_and_egg_suites_through_the_deploy_runtime(tmp_path):

@@ -50,6 +50,11 @@ def register(subparsers) -> None:
                    help="navigation: metres per step the policy's waypoints are scaled with "
                         "(default: the --dataset's metric_waypoint_spacing); lower drives "
                         "slower along the same path shape, NoMaD's MAX_V / RATE per robot")
+    p.add_argument("--view-shift-max", type=int, default=0, metavar="PX",
+                   help="navigation: also compare each map node's image shifted sideways by up "
+                        "to this many pixels (steps of 4), a node reading its least over the "
+                        "shifts, so that a camera turned a little from the map's heading still "
+                        "finds its place (default 0: the images as they are, NoMaD's)")
     p.add_argument("--oracle", choices=["waypoints", "distances"],
                    help="navigation, with --agent policy: take this output from the true state "
                         "instead of the checkpoint, to see which fails in closed loop: "
@@ -86,6 +91,8 @@ def cmd_eval(args) -> int:
         raise ConfigError(f"--subgoal-lead: must be >= 0 nodes, got {args.subgoal_lead}")
     if args.waypoint_spacing is not None and not args.waypoint_spacing > 0:
         raise ConfigError(f"--waypoint-spacing: must be > 0 metres, got {args.waypoint_spacing}")
+    if args.view_shift_max < 0:
+        raise ConfigError(f"--view-shift-max: must be >= 0 pixels, got {args.view_shift_max}")
     if args.oracle and args.agent != "policy":
         raise ConfigError(f"--oracle: replaces an output of a policy; --agent {args.agent} "
                           "has no model outputs to replace")
@@ -94,7 +101,7 @@ def cmd_eval(args) -> int:
                      lost_distance=args.lost_distance, search_ahead=args.search_ahead,
                      close_threshold=args.close_threshold, waypoints=args.waypoints,
                      subgoal_lead=args.subgoal_lead, waypoint_spacing=args.waypoint_spacing,
-                     oracle=args.oracle)
+                     view_shift_max=args.view_shift_max, oracle=args.oracle)
     try:
         tasks = select_tasks(suite_tasks(args.suite), args.task)
     except ValueError as exc:

@@ -72,8 +72,10 @@ class AugmentConfig:
         return self.domains == "all" or (self.domains == "navigation" and navigation)
 
 
-def _shift(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:
-    """Shift uint8 ``[N, H, W, 3]`` by (dy, dx) pixels, repeating the edge into the gap.
+def shift_frames(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:
+    """Shift uint8 ``[N, H, W, 3]`` by (dy, dx) pixels (down, right), repeating the edge into
+    the gap. Training's goal shift; the navigator's view shifts (a camera turned by a small
+    yaw sees the scene moved sideways) use it too.
 
     The same pixels as padding by edge replication and cropping back (DrQ), read by clipped
     row, then column, indices (3x faster than building the padded copy)."""
@@ -121,7 +123,7 @@ def augment_group(frames: np.ndarray, config: AugmentConfig, rng: np.random.Gene
     dy, dx = (int(v) for v in rng.integers(-s, s + 1, size=2))
     factors = rng.uniform(-1.0, 1.0, size=3) * np.array(
         [config.brightness, config.contrast, config.saturation]) + 1.0
-    out = _shift(frames, dy, dx) if (dy or dx) and not hold_still else frames
+    out = shift_frames(frames, dy, dx) if (dy or dx) and not hold_still else frames
     if np.any(factors != 1.0):
         out = _colour(out, *factors)
     return out

@@ -21,6 +21,16 @@ The navigator's logic per step (defaults in :class:`NavigatorConfig`):
    followed nodes of the localized node. The observation history is repeated once per
    candidate and the policy predicts the temporal distance to every candidate image in ONE
    batched ``predict`` call.
+
+   1b. **View shifts** (ours; off by default, ``view_shift_max=0``). A distance head trained
+   on pairs from one run reads its own place as far once the camera is turned a little from
+   the heading the map was recorded with: ~10 degrees moves a 62-degree camera's view by
+   ~10 px of 64 and reads 8-11 steps where the aligned view reads 2 (docs/eval.md, "Does the
+   map guide the runs?"). With view shifts each candidate is also compared shifted sideways by
+   up to ``view_shift_max`` pixels (edge pixels repeated) and its distance is the least over
+   the shifts, the way visual teach-and-repeat matches a view to its map image under a
+   horizontal offset. All shifts of all candidates go in the same one ``predict`` call
+   (S x as many goal images). The subgoal image the waypoints aim at is never shifted.
 2. **Localization with hysteresis.** NoMaD jumps to the arg-min node every step, which flickers
    between neighbours when the robot stands still and the distances are noisy. Here the
    localized node moves to the arg-min candidate only when that candidate is closer than the
@@ -64,6 +74,7 @@ import numpy as np
 
 from xembody.config import ConfigError
 from xembody.data.alignment import unified_to_navigation
+from xembody.data.augment import shift_frames
 from xembody.data.formats.topomap import TopologicalMap
 from xembody.deploy.controller import WaypointController
 from xembody.deploy.robot import FrameHistory, Robot, observe, policy_transform
@@ -106,6 +117,11 @@ class NavigatorConfig:
         waypoint_spacing: this robot's metres per step; when set, waypoints are scaled from the
             policy's unit steps with it instead of the training dataset's spacing (NoMaD's
             ``MAX_V / RATE``), for a robot faster or slower than the dataset's.
+        view_shift_max: pixels (of the policy's image size) up to which each node image is
+            also compared shifted sideways, in steps of ``view_shift_step``; a node's distance
+            is the least over its shifts (point 1b of the module docstring; 0, the default,
+            compares the images as they are, as NoMaD does).
+        view_shift_step: pixels between the compared shifts.
         seed: makes the sampled waypoints reproducible (step ``i`` uses ``seed + i``).
     """
 
@@ -124,6 +140,8 @@ class NavigatorConfig:
     lost_patience: int = 2
     search_ahead: int | None = None
     waypoint_spacing: float | None = None
+    view_shift_max: int = 0
+    view_shift_step: int = 4
     seed: int | None = None
 
     def validate(self) -> None:
@@ -138,7 +156,9 @@ class NavigatorConfig:
                   ("lost_distance", self.lost_distance is None or self.lost_distance > 0),
                   ("lost_patience", self.lost_patience >= 1),
                   ("search_ahead", self.search_ahead is None or self.search_ahead >= 1),
-                  ("waypoint_spacing", self.waypoint_spacing is None or self.waypoint_spacing > 0)]
+                  ("waypoint_spacing", self.waypoint_spacing is None or self.waypoint_spacing > 0),
+                  ("view_shift_max", self.view_shift_max >= 0),
+                  ("view_shift_step", self.view_shift_step >= 1)]
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f"{name}: out of range, got {getattr(self, name)!r}")
@@ -206,6 +226,10 @@ class TopologicalNavigator:
         stride = max(1, round(config.node_spacing_s * topomap.rate_hz))
         self._nodes = np.append(np.arange(0, last, stride), last)  # map indices followed
         self._goals = np.asarray(transform(np.stack([topomap.images[i] for i in self._nodes])))
+        # the node images shifted sideways, [S, N, h, w, 3]; S = 1 (unshifted) when off
+        m, step = config.view_shift_max, config.view_shift_step
+        self.view_shifts = sorted({0, *range(-m, m + 1, step), -m, m}) if m else [0]
+        self._shifted = np.stack([shift_frames(self._goals, 0, dx) for dx in self.view_shifts])
         self.history = FrameHistory(policy.config.num_frames, transform)
         self.reset()
 
@@ -308,11 +332,13 @@ class TopologicalNavigator:
                               waypoints=waypoints)
 
     def _distances(self, obs: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        """Predicted steps from ``obs`` to the followed nodes ``lo..hi``, in one batched call."""
-        n = hi - lo + 1
-        out = self.policy.predict(np.broadcast_to(obs, (n, *obs.shape)), self._goals[lo:hi + 1],
+        """Predicted steps from ``obs`` to the followed nodes ``lo..hi``, in one batched call;
+        with view shifts, each node's least over its shifted images."""
+        n, s = hi - lo + 1, len(self.view_shifts)
+        goals = self._shifted[:, lo:hi + 1].reshape(s * n, *self._goals.shape[1:])
+        out = self.policy.predict(np.broadcast_to(obs, (s * n, *obs.shape)), goals,
                                   dataset=self.config.dataset, num_samples=0)
-        return np.asarray(out.distance, dtype=np.float64).reshape(n)
+        return np.asarray(out.distance, dtype=np.float64).reshape(s, n).min(axis=0)
 
     def _lost(self, distances: np.ndarray) -> bool:
         """Count a step on which every candidate reads far; True once the streak is long

@@ -47,6 +47,9 @@ class AgentSpec:
         waypoint_spacing: metres per step the policy's waypoints are scaled with
             (``NavigatorConfig.waypoint_spacing``, NoMaD's ``MAX_V / RATE``); None: the
             training dataset's ``metric_waypoint_spacing``.
+        view_shift_max: pixels up to which the navigator also compares each map node's image
+            shifted sideways, a node reading its least over the shifts
+            (``NavigatorConfig.view_shift_max``; 0 = as they are, NoMaD).
         oracle: navigation only, for ``policy``: take this output from the oracle instead of
             the checkpoint, ``waypoints`` (the distance head localizes, the true route drives)
             or ``distances`` (the true pose localizes, the action head drives), to tell which
@@ -69,6 +72,7 @@ class AgentSpec:
     waypoints: str = "first"
     subgoal_lead: int = 0
     waypoint_spacing: float | None = None
+    view_shift_max: int = 0
     oracle: str | None = None
     device: str = "cpu"
 
@@ -76,6 +80,8 @@ class AgentSpec:
         if self.waypoint_spacing is not None and not self.waypoint_spacing > 0:
             raise ValueError(f"waypoint_spacing: must be > 0 metres per step, got "
                              f"{self.waypoint_spacing!r}")
+        if self.view_shift_max < 0:
+            raise ValueError(f"view_shift_max: must be >= 0 pixels, got {self.view_shift_max!r}")
         if self.oracle is not None and (self.kind != "policy" or self.oracle not in ORACLE_PARTS):
             raise ValueError(f"oracle: {self.oracle!r} for agent {self.kind!r}; a policy agent "
                              f"takes one of {list(ORACLE_PARTS)} from the oracle")
@@ -88,7 +94,8 @@ class AgentSpec:
             lead = f", subgoal lead {self.subgoal_lead}" if self.subgoal_lead else ""
             spacing = (f", {self.waypoint_spacing:g} m/step" if self.waypoint_spacing is not None
                        else "")
-            return f"policy ({self.checkpoint}{mean}{lead}{spacing}){oracle}"
+            shifts = f", view shifts {self.view_shift_max} px" if self.view_shift_max else ""
+            return f"policy ({self.checkpoint}{mean}{lead}{spacing}{shifts}){oracle}"
         return self.kind
 
     @property

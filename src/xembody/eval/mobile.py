@@ -158,7 +158,8 @@ def _parts(robot, spec, topomap, embodiment, seed):
                              lost_distance=spec.lost_distance, search_ahead=spec.search_ahead,
                              close_threshold=spec.close_threshold, waypoints=spec.waypoints,
                              subgoal_lead=spec.subgoal_lead,
-                             waypoint_spacing=spec.waypoint_spacing)
+                             waypoint_spacing=spec.waypoint_spacing,
+                             view_shift_max=spec.view_shift_max)
     navigator = TopologicalNavigator(policy, topomap, config)
     controller = WaypointController(base_limits(robot.env.robot),
                                     dt=waypoint_dt(config.waypoint_index, topomap.rate_hz))

@@ -203,7 +203,7 @@ class Evaluation:
         agent: options of the policy agent (:class:`~xembody.eval.agents.AgentSpec`:
             ``camera``, ``dataset``, ``n_execute``, ``node_spacing_s``, ``close_threshold``,
             ``lost_distance``, ``search_ahead``, ``subgoal_lead``, ``waypoint_spacing``,
-            ``oracle``).
+            ``view_shift_max``, ``oracle``).
     """
 
     suite: str = "manipulation"
