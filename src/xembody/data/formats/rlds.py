@@ -348,10 +348,10 @@ class RldsReader(DatasetReader):
             self._frame_spans.move_to_end(key)
             return EncodedFrames(_FileSlices(path, *located, where), where)
         payload, record_where = self._record(ref)
-        feature = self._step_feature(payload, leaf, ref, record_where)
-        values = feature.values()
+        in_payload = self._step_spans(payload, leaf, ref, record_where)
+        values = [payload[start:stop] for start, stop in in_payload]
         stat = path.stat()
-        spans = np.asarray(feature.byte_spans(), dtype=np.int64).reshape(-1, 2)
+        spans = np.asarray(in_payload, dtype=np.int64).reshape(-1, 2)
         spans += offset + HEADER_SIZE  # payload positions -> file positions
         self._frame_spans[key] = (spans, (stat.st_size, stat.st_mtime_ns))
         while len(self._frame_spans) > FRAME_SPANS_KEPT:
@@ -388,25 +388,26 @@ class RldsReader(DatasetReader):
             images = sorted(leaf.key for leaf in self._leaves if leaf.step and leaf.kind == "image")
             raise DataError(f"{where}: episode {ref.episode_id}: key '{key}': no Image step "
                             f"feature of that name; image features: {images}")
-        return TfdsImageFrames(self._step_feature(payload, leaf, ref, where).values(), leaf,
-                               f"{where} key '{leaf.path}'")
+        frames = [payload[start:stop] for start, stop in
+                  self._step_spans(payload, leaf, ref, where)]
+        return TfdsImageFrames(frames, leaf, f"{where} key '{leaf.path}'")
 
     @staticmethod
-    def _step_feature(payload: bytes, leaf: FeatureLeaf, ref: EpisodeRef,
-                      where: str) -> RawFeature:
-        """Image feature ``leaf`` of one record, located (parsing only that feature); DataError
-        when it is missing, of another kind, or not one per step."""
+    def _step_spans(payload: bytes, leaf: FeatureLeaf, ref: EpisodeRef,
+                    where: str) -> list[tuple[int, int]]:
+        """``(start, stop)`` in ``payload`` of each frame of image feature ``leaf`` (parsing
+        only that feature); DataError when it is missing, of another kind, or not one per step."""
         feature = parse_example_lazy(payload, where).get(leaf.path)
         if feature is None:
             raise DataError(f"{where}: key '{leaf.path}' missing (features.json declares it)")
         if feature.kind != leaf.list_kind:
             raise DataError(f"{where}: key '{leaf.path}': stored as {feature.kind}, expected "
                             f"{leaf.list_kind} for a {leaf.dtype} {leaf.kind}")
-        count = feature.count()
-        if count != ref.length:
-            raise DataError(f"{where}: key '{leaf.path}': {count} frames, the index says "
+        spans = feature.byte_spans()
+        if len(spans) != ref.length:
+            raise DataError(f"{where}: key '{leaf.path}': {len(spans)} frames, the index says "
                             f"{ref.length} steps (was the file rewritten after indexing?)")
-        return feature
+        return spans
 
     def read(self, ref: EpisodeRef) -> Episode:
         payload, where = self._record(ref)
