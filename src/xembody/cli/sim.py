@@ -103,6 +103,11 @@ def register(subparsers) -> None:
                         "the turn is held, then undone by as long a turn the other way, so the "
                         "robot ends beside its path facing along it and the steering back "
                         "shows recovery from an offset alone (default 0; needs --excursions)")
+    p.add_argument("--looks", type=float, default=0.0, metavar="SHARE",
+                   help="GNM robots only: this share of the excursions (0-1; with --sidesteps "
+                        "at most 1 together) are looks: the robot stops, turns on the spot by "
+                        "0.2-0.6 rad and back, so the data shows one place from several "
+                        "headings a few steps apart (default 0; needs --excursions)")
     p.add_argument("--redraws", type=_non_negative, default=0.0, metavar="PER_SECOND",
                    help="GNM robots only: the lights and the camera jitter are drawn anew this "
                         "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
@@ -221,6 +226,7 @@ def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
                         ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps),
+                        ("--looks", args.looks),
                         ("--expert-speed", args.expert_speed is not None)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
@@ -260,7 +266,8 @@ def _record_mobile(args):
                              "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
                  "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
-                 "sidestep_share": args.sidesteps, "expert_speed": args.expert_speed}
+                 "sidestep_share": args.sidesteps, "expert_speed": args.expert_speed,
+                 "look_share": args.looks}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

@@ -36,9 +36,10 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     args = ["sim", "record", "--task", "trail", "--episodes", "2", "--image-size", "24"]
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "steady")]) == 0
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "drift"),
-                 "--excursions", "1.0", "--sidesteps", "0.5"]) == 0
+                 "--excursions", "1.0", "--sidesteps", "0.5", "--looks", "0.25"]) == 0
     info = json.loads((tmp_path / "drift" / "sim_jackal_trail" / "sim_info.json").read_text())
     assert info["excursion_rate"] == 1.0 and info["sidestep_share"] == 0.5
+    assert info["look_share"] == 0.25
     assert info["expert_speed"] is None  # the robot's own
     steady, drift = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "drift"))
     # the same seeds and routes, driven another way (a seed whose run failed is not written)
@@ -49,7 +50,7 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
     for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
                                     ("car", "road", "not the car")):
-        for flag in ("--excursions", "--redraws", "--sidesteps", "--expert-speed"):
+        for flag in ("--excursions", "--redraws", "--sidesteps", "--looks", "--expert-speed"):
             assert main(["sim", "record", "--embodiment", embodiment, "--task", task,
                          "--episodes", "1", "--out", str(tmp_path / "bad"), flag, "0.2"]) == 2
             err = capsys.readouterr().err
@@ -60,6 +61,9 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "bad"),
                  "--sidesteps", "0.5"]) == 2  # a share of no excursions
     assert "sidestep_share: a share of the excursions" in capsys.readouterr().err
+    assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "bad"),
+                 "--excursions", "0.2", "--sidesteps", "0.5", "--looks", "0.6"]) == 2
+    assert "sidestep_share + look_share: must sum to at most 1" in capsys.readouterr().err
 
 
 def test_cli_records_redraws_the_same_drive_under_changing_looks(tmp_path):

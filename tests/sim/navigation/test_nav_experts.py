@@ -126,3 +126,36 @@ def test_a_sidestep_ends_beside_the_path_facing_along_it():
     assert np.median(turns[0]) > 0.2 and np.all(sidesteps[0] < 1e-6)
     # ... and leaves the robot beside the path (ended by the path's end or a wall: not all)
     assert np.median(sidesteps[1]) > 0.05
+
+
+def test_a_look_turns_on_the_spot_and_back_and_only_the_turn_away_is_drift():
+    env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
+    try:
+        looks = []
+        for seed in range(3):
+            env.reset(seed=seed)
+            expert = env.make_expert(excursion_rate=0.5, look_share=1.0)
+            while not expert.done and env.steps < env.max_steps:
+                before = expert._excursion
+                forward, lateral, yaw_rate = expert.command()
+                steps, _, flip, look = expert._excursion
+                if look and (steps > 0 or before[0] > 0):
+                    looks.append((steps, flip, forward, yaw_rate, expert.drifting))
+                env.step(expert.robot.raw_action(forward, yaw_rate, lateral))
+        with pytest.raises(ValueError, match="sidestep_share \\+ look_share"):
+            env.make_expert(excursion_rate=0.5, look_share=0.6, sidestep_share=0.5)
+    finally:
+        env.close()
+    rows = np.array(looks)
+    assert len(rows) >= 20
+    steps, flip, forward, yaw_rate, drifting = rows.T
+    assert np.all(forward == 0.0)  # on the spot
+    away = steps >= flip  # the step counter after this step: the first half ends at flip
+    assert np.all(drifting[away] == 1.0) and np.all(drifting[~away] == 0.0)
+    # back as far as away: per look, the commanded yaw sums to zero; 0.2-0.6 rad each way
+    ends = np.flatnonzero(steps == 0)
+    starts = np.r_[0, ends[:-1] + 1]
+    for a, b in zip(starts, ends + 1):
+        rates = yaw_rate[a:b]
+        assert abs(rates.sum()) < 1e-9
+        assert 0.15 <= abs(rates[rates * rates[0] > 0].sum()) / env.control_rate_hz <= 0.7

@@ -21,6 +21,12 @@ teleoperation. A held turn leaves the robot both turned and beside the path, alw
 so a share of the excursions (``sidestep_share``) are sidesteps instead: the turn is held and
 then undone by as long a turn the other way, which leaves the robot beside the path but
 facing along it, and the steering back from there is recovery from an offset alone.
+Another share (``look_share``) are looks: the robot stops and turns on the spot by 0.2-0.6
+rad, then turns back as far. A look shows one place from several headings within a few steps,
+so the temporal distance from a turned view to the view along the path is the few steps of
+turning back: the pairs a distance head needs to read its place from a turned view, which a
+goal later on the same run never gives it otherwise (docs/eval.md, "Does the map guide the
+runs?"). Only the turn away is drift; the turn back is the operator's correction and is learnt.
 """
 
 from __future__ import annotations
@@ -55,6 +61,10 @@ class PathFollower:
             excursion's yaw rate held for 1-2 s, then the opposite turn as long, so the robot
             ends beside the path facing along it
             (0, the default, draws nothing extra: recordings without it stay as they were).
+        look_share: the share of excursions that are looks: stopped, a turn on the spot at
+            25-50% of the yaw-rate limit to 0.2-0.6 rad, then as long a turn back; only the
+            turn away is ``drifting`` (0, the default, draws nothing extra). With
+            ``sidestep_share``, the two shares are of one draw and sum to at most 1.
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
     """
@@ -62,11 +72,16 @@ class PathFollower:
     def __init__(self, env, path: np.ndarray, rng: np.random.Generator, *,
                  speed: float | None = None, noise: float = 1.0,
                  stop_distance: float | None = None, excursion_rate: float = 0.0,
-                 sidestep_share: float = 0.0, nominal_speed: float | None = None):
+                 sidestep_share: float = 0.0, nominal_speed: float | None = None,
+                 look_share: float = 0.0):
         if excursion_rate < 0:
             raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
-        if not 0.0 <= sidestep_share <= 1.0:
-            raise ValueError(f"sidestep_share: must be in [0, 1], got {sidestep_share}")
+        for name, share in (("sidestep_share", sidestep_share), ("look_share", look_share)):
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"{name}: must be in [0, 1], got {share}")
+        if sidestep_share + look_share > 1.0:
+            raise ValueError(f"sidestep_share + look_share: shares of one draw, must sum to at "
+                             f"most 1, got {sidestep_share} + {look_share}")
         robot = env.robot
         self.env = env
         self.robot = robot
@@ -88,8 +103,10 @@ class PathFollower:
         self._ou = np.zeros(3)
         self.excursion_rate = excursion_rate
         self.sidestep_share = sidestep_share
-        # (control steps left, yaw rate rad/s, steps left when the yaw rate flips: -1 = never)
-        self._excursion = (0, 0.0, -1)
+        self.look_share = look_share
+        # (control steps left, yaw rate rad/s, steps left when the yaw rate flips: -1 = never,
+        # a look: on the spot, its second half not drift)
+        self._excursion = (0, 0.0, -1, False)
         self.drifting = False  # the last command was an excursion's held turn
 
     def _speed_profile(self) -> np.ndarray:
@@ -149,10 +166,10 @@ class PathFollower:
         speed = min(speed, max(0.15 * self.speed, 1.2 * remaining))
         self._ou += -0.3 * self._ou + self.rng.normal(0.0, 0.35, 3)
         noise = self.noise * self._ou
-        excursion = self._excursion_yaw_rate(self.s[-1] - self.s[self.index])
-        self.drifting = excursion is not None
+        excursion = self._excursion_step(self.s[-1] - self.s[self.index])
         if excursion is not None:
-            return speed * max(0.3, math.cos(alpha)), 0.0, excursion
+            yaw_rate, on_the_spot, self.drifting = excursion
+            return (0.0 if on_the_spot else speed * max(0.3, math.cos(alpha))), 0.0, yaw_rate
         if robot.kind != "ackermann" and abs(alpha) > 0.9:
             # doubling back: turn on the spot (a car never has to on its lanes)
             yaw_rate = float(np.clip(2.0 * alpha, -0.7 * robot.max_angular, 0.7 * robot.max_angular))
@@ -163,32 +180,38 @@ class PathFollower:
         lateral = 0.08 * robot.max_lateral * noise[2]
         return forward, lateral, float(np.clip(yaw_rate, -robot.max_angular, robot.max_angular))
 
-    def _excursion_yaw_rate(self, path_left_m: float) -> float | None:
-        """The yaw rate of the excursion under way (None when there is none); may start one,
-        except in the last 3 s of the path, so that every run ends on it. Draws from the
-        expert's stream only when excursions are on, so that recordings without them stay as
-        they were."""
+    def _excursion_step(self, path_left_m: float) -> tuple[float, bool, bool] | None:
+        """``(yaw rate rad/s, on the spot, drifting)`` of the excursion under way (None when
+        there is none); may start one, except in the last 3 s of the path, so that every run
+        ends on it. Draws from the expert's stream only when excursions are on, and the kind
+        only when a share is set, so that recordings without them stay as they were."""
         if self.excursion_rate <= 0:
             return None
-        steps, yaw_rate, flip = self._excursion
-        # none starts within 3 s of the path's end, plus a sidestep's longest (4 s)
-        reserve_s = 7.0 if self.sidestep_share > 0 else 3.0
+        steps, yaw_rate, flip, look = self._excursion
+        # none starts within 3 s of the path's end, plus a sidestep's or a look's longest (4 s)
+        reserve_s = 7.0 if self.sidestep_share or self.look_share else 3.0
         if (steps == 0 and path_left_m > reserve_s * self.speed
                 and self.rng.random() < self.excursion_rate * self.dt):
             steps = max(1, int(round(self.rng.uniform(0.5, 1.5) / self.dt)))
             yaw_rate = float(self.rng.choice([-1.0, 1.0]) * self.rng.uniform(0.3, 0.6)
                              * self.robot.max_angular)
-            flip = -1
-            if self.sidestep_share > 0 and self.rng.random() < self.sidestep_share:
+            flip, look = -1, False
+            kind = self.rng.random() if self.sidestep_share or self.look_share else 1.0
+            if kind < self.look_share:
+                # 0.2-0.6 rad away at 25-50% of the limit (the held turn's rate, scaled), back
+                yaw_rate *= 5.0 / 6.0
+                half = max(1, int(round(self.rng.uniform(0.2, 0.6) / abs(yaw_rate) / self.dt)))
+                steps, flip, look = 2 * half, half, True
+            elif kind < self.look_share + self.sidestep_share:
                 # gentler and longer than a turn: ~0.1-0.6 m aside, heading 0.2-0.9 rad at most
                 half = max(1, int(round(self.rng.uniform(1.0, 2.0) / self.dt)))
                 steps, flip, yaw_rate = 2 * half, half, 0.5 * yaw_rate
         if steps == 0:
             return None
-        if steps == flip:  # a sidestep's second half: undo the turn
+        if steps == flip:  # the second half of a sidestep or a look: undo the turn
             yaw_rate = -yaw_rate
-        self._excursion = (steps - 1, yaw_rate, flip)
-        return yaw_rate
+        self._excursion = (steps - 1, yaw_rate, flip, look)
+        return yaw_rate, look, not (look and steps <= flip)
 
     def act(self) -> np.ndarray:
         """The next raw action (the robot's own convention), float32."""

@@ -101,6 +101,7 @@ class NavRecordConfig:
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
     sidestep_share: float = 0.0  # the share of excursions that are sidesteps (see .expert)
     expert_speed: float | None = None  # m/s the expert cruises at; None: the robot's own
+    look_share: float = 0.0  # the share of excursions that are looks (see .expert)
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -113,10 +114,14 @@ class NavRecordConfig:
         if not (isinstance(self.runs_per_route, int) and self.runs_per_route >= 1):
             raise ValueError(f"runs_per_route: must be an integer >= 1, got "
                              f"{self.runs_per_route!r}")
-        if not 0.0 <= self.sidestep_share <= 1.0:
-            raise ValueError(f"sidestep_share: must be in [0, 1], got {self.sidestep_share}")
-        if self.sidestep_share and not self.excursion_rate:
-            raise ValueError("sidestep_share: a share of the excursions; needs excursion_rate > 0")
+        for name in ("sidestep_share", "look_share"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name}: must be in [0, 1], got {getattr(self, name)}")
+            if getattr(self, name) and not self.excursion_rate:
+                raise ValueError(f"{name}: a share of the excursions; needs excursion_rate > 0")
+        if self.sidestep_share + self.look_share > 1.0:
+            raise ValueError(f"sidestep_share + look_share: must sum to at most 1, got "
+                             f"{self.sidestep_share} + {self.look_share}")
         if self.expert_speed is not None and not self.expert_speed > 0:
             raise ValueError(f"expert_speed: must be > 0 m/s, got {self.expert_speed}")
         if not self.route_spread >= 0:
@@ -136,7 +141,7 @@ class NavRecordConfig:
                                  path_offset=route_offset(seed, self.runs_per_route,
                                                           self.route_spread),
                                  sidestep_share=self.sidestep_share,
-                                 expert_speed=self.expert_speed)
+                                 expert_speed=self.expert_speed, look_share=self.look_share)
 
 
 ROUTE_START_NOISE = (0.15, 0.1)  # m, rad: a later run's start off the route's (as map_env's)
@@ -185,9 +190,10 @@ def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
 
 def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
                       options: dict | None = None, path_offset: float = 0.0,
-                      sidestep_share: float = 0.0, expert_speed: float | None = None) -> dict:
+                      sidestep_share: float = 0.0, expert_speed: float | None = None,
+                      look_share: float = 0.0) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second,
-    ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``options`` as
+    ``sidestep_share`` of them sidesteps and ``look_share`` looks, see :mod:`.expert`; ``options`` as
     :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m beside the planned path, see
     :meth:`~.env.NavigationEnv.make_expert`; ``expert_speed`` m/s its cruising speed instead
     of the robot's own); its 4 Hz frames and true poses.
@@ -199,7 +205,8 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
     """
     obs, info = env.reset(seed=seed, options=options)
     expert = env.make_expert(excursion_rate=excursion_rate, path_offset=path_offset,
-                             sidestep_share=sidestep_share, nominal_speed=expert_speed)
+                             sidestep_share=sidestep_share, nominal_speed=expert_speed,
+                             look_share=look_share)
     images, poses, speeds, drift = [obs["image"]], [info["pose"]], [0.0], []
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
@@ -232,7 +239,8 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
-            "sidestep_share": config.sidestep_share, "expert_speed": config.expert_speed,
+            "sidestep_share": config.sidestep_share, "look_share": config.look_share,
+            "expert_speed": config.expert_speed,
             "seed_start": seed_start,
             "keep_failures": keep_failures,
             "mean_step_m": float(np.mean(steps)) if steps else 0.0,
@@ -273,11 +281,11 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
                        sidestep_share: float = 0.0, expert_speed: float | None = None,
-                       keep_failures: bool = False, overwrite: bool = False,
+                       look_share: float = 0.0, keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
-    data, ``sidestep_share`` of them sidesteps, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
+    data, ``sidestep_share`` of them sidesteps and ``look_share`` looks, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
     layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
     later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
@@ -294,7 +302,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
                              redraw_rate, runs_per_route, route_spread, sidestep_share,
-                             expert_speed)
+                             expert_speed, look_share)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
