@@ -128,7 +128,7 @@ def test_a_sidestep_ends_beside_the_path_facing_along_it():
     assert np.median(sidesteps[1]) > 0.05
 
 
-def test_a_look_turns_on_the_spot_and_back_and_only_the_turn_away_is_drift():
+def test_a_look_turns_on_the_spot_and_back_all_of_it_drift():
     env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
     try:
         looks = []
@@ -150,8 +150,7 @@ def test_a_look_turns_on_the_spot_and_back_and_only_the_turn_away_is_drift():
     assert len(rows) >= 20
     steps, flip, forward, yaw_rate, drifting = rows.T
     assert np.all(forward == 0.0)  # on the spot
-    away = steps >= flip  # the step counter after this step: the first half ends at flip
-    assert np.all(drifting[away] == 1.0) and np.all(drifting[~away] == 0.0)
+    assert np.all(drifting == 1.0)  # a look teaches the distance head, not the action head
     # back as far as away: per look, the commanded yaw sums to zero; 0.2-0.6 rad each way
     ends = np.flatnonzero(steps == 0)
     starts = np.r_[0, ends[:-1] + 1]

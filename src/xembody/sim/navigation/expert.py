@@ -26,7 +26,8 @@ rad, then turns back as far. A look shows one place from several headings within
 so the temporal distance from a turned view to the view along the path is the few steps of
 turning back: the pairs a distance head needs to read its place from a turned view, which a
 goal later on the same run never gives it otherwise (docs/eval.md, "Does the map guide the
-runs?"). Only the turn away is drift; the turn back is the operator's correction and is learnt.
+runs?"). Both turns are drift, so a look teaches the distance and no action: with the turn
+back learnt, a policy learnt to stop (docs/sim.md, "Looks").
 """
 
 from __future__ import annotations
@@ -62,8 +63,8 @@ class PathFollower:
             ends beside the path facing along it
             (0, the default, draws nothing extra: recordings without it stay as they were).
         look_share: the share of excursions that are looks: stopped, a turn on the spot at
-            25-50% of the yaw-rate limit to 0.2-0.6 rad, then as long a turn back; only the
-            turn away is ``drifting`` (0, the default, draws nothing extra). With
+            25-50% of the yaw-rate limit to 0.2-0.6 rad, then as long a turn back, all of it
+            ``drifting`` (0, the default, draws nothing extra). With
             ``sidestep_share``, the two shares are of one draw and sum to at most 1.
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
@@ -105,7 +106,7 @@ class PathFollower:
         self.sidestep_share = sidestep_share
         self.look_share = look_share
         # (control steps left, yaw rate rad/s, steps left when the yaw rate flips: -1 = never,
-        # a look: on the spot, its second half not drift)
+        # a look: on the spot)
         self._excursion = (0, 0.0, -1, False)
         self.drifting = False  # the last command was an excursion's held turn
 
@@ -167,8 +168,9 @@ class PathFollower:
         self._ou += -0.3 * self._ou + self.rng.normal(0.0, 0.35, 3)
         noise = self.noise * self._ou
         excursion = self._excursion_step(self.s[-1] - self.s[self.index])
+        self.drifting = excursion is not None
         if excursion is not None:
-            yaw_rate, on_the_spot, self.drifting = excursion
+            yaw_rate, on_the_spot = excursion
             return (0.0 if on_the_spot else speed * max(0.3, math.cos(alpha))), 0.0, yaw_rate
         if robot.kind != "ackermann" and abs(alpha) > 0.9:
             # doubling back: turn on the spot (a car never has to on its lanes)
@@ -180,8 +182,8 @@ class PathFollower:
         lateral = 0.08 * robot.max_lateral * noise[2]
         return forward, lateral, float(np.clip(yaw_rate, -robot.max_angular, robot.max_angular))
 
-    def _excursion_step(self, path_left_m: float) -> tuple[float, bool, bool] | None:
-        """``(yaw rate rad/s, on the spot, drifting)`` of the excursion under way (None when
+    def _excursion_step(self, path_left_m: float) -> tuple[float, bool] | None:
+        """``(yaw rate rad/s, on the spot)`` of the excursion under way (None when
         there is none); may start one, except in the last 3 s of the path, so that every run
         ends on it. Draws from the expert's stream only when excursions are on, and the kind
         only when a share is set, so that recordings without them stay as they were."""
@@ -211,7 +213,7 @@ class PathFollower:
         if steps == flip:  # the second half of a sidestep or a look: undo the turn
             yaw_rate = -yaw_rate
         self._excursion = (steps - 1, yaw_rate, flip, look)
-        return yaw_rate, look, not (look and steps <= flip)
+        return yaw_rate, look
 
     def act(self) -> np.ndarray:
         """The next raw action (the robot's own convention), float32."""
