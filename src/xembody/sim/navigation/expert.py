@@ -26,8 +26,8 @@ rad, then turns back as far. A look shows one place from several headings within
 so the temporal distance from a turned view to the view along the path is the few steps of
 turning back: the pairs a distance head needs to read its place from a turned view, which a
 goal later on the same run never gives it otherwise (docs/eval.md, "Does the map guide the
-runs?"). Both turns are drift, so a look teaches the distance and no action: with the turn
-back learnt, a policy learnt to stop (docs/sim.md, "Looks").
+runs?"). Both turns are drift: a look is not driving, so it teaches the distance and no
+action (what it measured in closed loop: docs/sim.md, "Looks").
 """
 
 from __future__ import annotations
