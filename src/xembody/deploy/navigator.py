@@ -229,7 +229,8 @@ class TopologicalNavigator:
         # the node images shifted sideways, [S, N, h, w, 3]; S = 1 (unshifted) when off
         m, step = config.view_shift_max, config.view_shift_step
         self.view_shifts = sorted({0, *range(-m, m + 1, step), -m, m}) if m else [0]
-        self._shifted = np.stack([shift_frames(self._goals, 0, dx) for dx in self.view_shifts])
+        self._shifted = (np.stack([shift_frames(self._goals, 0, dx) for dx in self.view_shifts])
+                         if m else self._goals[None])
         self.history = FrameHistory(policy.config.num_frames, transform)
         self.reset()
 

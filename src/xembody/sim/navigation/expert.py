@@ -41,6 +41,17 @@ from xembody.sim.engine.geometry import wrap_angle
 LATERAL_ACCEL_CAR = 2.5  # m/s^2
 
 
+def check_excursion_shares(sidestep_share: float, look_share: float) -> None:
+    """ValueError unless both shares are in [0, 1] and sum to at most 1 (one draw picks the
+    kind of an excursion)."""
+    for name, share in (("sidestep_share", sidestep_share), ("look_share", look_share)):
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"{name}: must be in [0, 1], got {share}")
+    if sidestep_share + look_share > 1.0:
+        raise ValueError(f"sidestep_share + look_share: must sum to at most 1 (shares of one "
+                         f"draw), got {sidestep_share} + {look_share}")
+
+
 class PathFollower:
     """Pure-pursuit path follower (module docstring).
 
@@ -77,12 +88,7 @@ class PathFollower:
                  look_share: float = 0.0):
         if excursion_rate < 0:
             raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
-        for name, share in (("sidestep_share", sidestep_share), ("look_share", look_share)):
-            if not 0.0 <= share <= 1.0:
-                raise ValueError(f"{name}: must be in [0, 1], got {share}")
-        if sidestep_share + look_share > 1.0:
-            raise ValueError(f"sidestep_share + look_share: shares of one draw, must sum to at "
-                             f"most 1, got {sidestep_share} + {look_share}")
+        check_excursion_shares(sidestep_share, look_share)
         robot = env.robot
         self.env = env
         self.robot = robot

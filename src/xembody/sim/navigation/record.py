@@ -50,6 +50,7 @@ from xembody.data.formats.topomap import TopologicalMap
 from xembody.data.places import write_places
 from xembody.sim.envs import mobile_env_class
 from xembody.sim.navigation.env import NavigationEnv
+from xembody.sim.navigation.expert import check_excursion_shares
 from xembody.sim.navigation.grid import path_length
 from xembody.sim.navigation.robots import get_robot
 from xembody.sim.navigation.scenes import EVALUATION_SCENES, SCENES, TRAINING_SCENES, WORLD_VERSION
@@ -114,14 +115,10 @@ class NavRecordConfig:
         if not (isinstance(self.runs_per_route, int) and self.runs_per_route >= 1):
             raise ValueError(f"runs_per_route: must be an integer >= 1, got "
                              f"{self.runs_per_route!r}")
+        check_excursion_shares(self.sidestep_share, self.look_share)
         for name in ("sidestep_share", "look_share"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name}: must be in [0, 1], got {getattr(self, name)}")
             if getattr(self, name) and not self.excursion_rate:
                 raise ValueError(f"{name}: a share of the excursions; needs excursion_rate > 0")
-        if self.sidestep_share + self.look_share > 1.0:
-            raise ValueError(f"sidestep_share + look_share: must sum to at most 1, got "
-                             f"{self.sidestep_share} + {self.look_share}")
         if self.expert_speed is not None and not self.expert_speed > 0:
             raise ValueError(f"expert_speed: must be > 0 m/s, got {self.expert_speed}")
         if not self.route_spread >= 0:
