@@ -21,8 +21,9 @@ def register(subparsers) -> None:
                    help="run only this task of the suite, e.g. locobot/eval_hallway (repeatable)")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per task (default 20)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument("--dataset", help="training dataset whose action units the policy uses "
-                                     "(default sim_<embodiment>)")
+    p.add_argument("--dataset", help="training dataset whose action units the policy uses, "
+                                     "and whose robot it acts as for a model with "
+                                     "model.dataset_tokens (default sim_<embodiment>)")
     p.add_argument("--camera", default="wrist", help="camera role the policy sees (default wrist)")
     p.add_argument("--node-spacing", type=float, default=1.0, metavar="SECONDS",
                    help="navigation: seconds of route between the map nodes the navigator "

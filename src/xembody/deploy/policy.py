@@ -95,17 +95,19 @@ class CompiledEncode:
 
     def __call__(self, obs: torch.Tensor, goal: torch.Tensor | None,
                  goal_mask: torch.Tensor | None,
-                 obs_tokens: torch.Tensor | None = None) -> torch.Tensor:
+                 obs_tokens: torch.Tensor | None = None,
+                 dataset_id: torch.Tensor | None = None) -> torch.Tensor:
         if self.failed is None and obs.shape[0] == 1:
             self.model.check_images(obs, goal, goal_mask)  # bad input: its own error, eagerly
+            self.model.check_dataset_id(dataset_id, 1)
             try:
-                return self.compiled(obs, goal, goal_mask, obs_tokens)
+                return self.compiled(obs, goal, goal_mask, obs_tokens, dataset_id=dataset_id)
             except Exception as exc:  # noqa: BLE001 - any backend failure falls back to eager
                 first = str(exc).splitlines()[0] if str(exc) else ""
                 self.failed = f"{type(exc).__name__}: {first}"
                 log.warning("torch.compile of the encoders failed (%s); encoding eagerly",
                             self.failed)
-        return self.model.encode(obs, goal, goal_mask, obs_tokens)
+        return self.model.encode(obs, goal, goal_mask, obs_tokens, dataset_id=dataset_id)
 
 
 class FrameTokens:
@@ -221,6 +223,16 @@ class Policy:
             raise ValueError(f"dataset {name!r}: this checkpoint was not trained on it; trained on "
                              f"{sorted(self.datasets)}") from None
 
+    def dataset_ids(self, name: str, batch: int) -> torch.Tensor | None:
+        """The ``dataset_id`` argument of ``model.encode`` for ``batch`` samples acting as
+        dataset ``name``'s robot: int64 [batch] on the policy's device for a model with
+        ``dataset_tokens``, None for one without (which takes any dataset name). ValueError
+        for a dataset the checkpoint was not trained on, where the model needs its token."""
+        if not self.config.dataset_tokens:
+            return None
+        return torch.full((batch,), self.dataset(name).dataset_id, dtype=torch.long,
+                          device=self.device)
+
     def preprocess(self, frames: np.ndarray) -> np.ndarray:
         """Frames uint8 [N, H, W, 3] of any size -> the model's input size (the training transform)."""
         size = (self.config.image_size, self.config.image_size)
@@ -235,7 +247,8 @@ class Policy:
             obs_history: uint8 [B, C+1, H, W, 3] (or unbatched [C+1, H, W, 3]), oldest frame
                 first, any H and W (center-cropped and resized like in training).
             goal: uint8 [B, H, W, 3] (or [H, W, 3]); None hides the goal.
-            dataset: which training dataset's action units to return (``raw_actions``).
+            dataset: which training dataset's action units to return (``raw_actions``);
+                for a model with ``dataset_tokens``, also the robot it acts as.
             num_samples: S action chunks sampled per observation; 0 skips the action head
                 (distance and embedding only, e.g. to localize against many map nodes).
             goal_mask: optional bool [B]; True hides that sample's goal.
@@ -275,7 +288,7 @@ class Policy:
         if self.frame_tokens is not None:
             tokens = self.frame_tokens(obs.reshape(-1, *obs.shape[2:]), self.device)
             tokens = tokens.view(batch, c.num_frames, -1)
-        z = self._encode(obs_t, goal_t, mask_t, tokens)
+        z = self._encode(obs_t, goal_t, mask_t, tokens, dataset_id=self.dataset_ids(dataset, batch))
         if num_samples < 0:
             raise ValueError(f"num_samples: expected >= 0, got {num_samples}")
         if num_samples == 0:

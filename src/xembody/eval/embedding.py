@@ -108,7 +108,8 @@ def embedding_analysis(policy, mixture: Mixture, *, split: str = "val", episodes
             obs = torch.from_numpy(np.stack([s["obs"] for s in part])).to(policy.device)
             goal = torch.from_numpy(np.stack([s["goal"] for s in part])).to(policy.device)
             mask = torch.zeros(len(part), dtype=torch.bool, device=policy.device)
-            features.append(policy.model.encode(obs, goal, mask).float().cpu().numpy())
+            ids = policy.dataset_ids(index.name, len(part))
+            features.append(policy.model.encode(obs, goal, mask, dataset_id=ids).float().cpu().numpy())
         z = np.concatenate(features)
         distance = np.array([s["distance"] for s in samples], dtype=np.float64)
         rows.append({"dataset": index.name, "episodes": len(chosen), "samples": len(samples),

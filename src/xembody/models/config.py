@@ -88,6 +88,12 @@ class ModelConfig:
             cross-entropy and reads the expected bin (:class:`~xembody.models.heads.DistanceHead`).
             For navigation goals 0-M use N = M + 1: far goals (labelled M) share the last bin.
         goal_conditioned: False hides the goal from the model always (the paper's ablation).
+        dataset_tokens: 0 (the paper, NoMaD, GNM: the policy is told nothing of the robot)
+            or the number of datasets of the training mixture: one more transformer token, a
+            learned vector per dataset id (the sample's ``dataset_id``), so the policy knows
+            which dataset's robot and action units it acts for. At deployment the dataset
+            ``predict`` is asked for names the token; a robot the mixture lacks drives as that
+            dataset's robot.
     """
 
     image_size: int = 96
@@ -116,6 +122,7 @@ class ModelConfig:
     distance_weight: float = 0.001
     distance_bins: int = 0
     goal_conditioned: bool = True
+    dataset_tokens: int = 0
 
     @property
     def num_frames(self) -> int:
@@ -124,8 +131,9 @@ class ModelConfig:
 
     @property
     def num_tokens(self) -> int:
-        """Transformer tokens: one per history frame, plus the goal token when conditioned."""
-        return self.num_frames + int(self.goal_conditioned)
+        """Transformer tokens: one per history frame, plus the goal token when conditioned,
+        plus the dataset token when ``dataset_tokens`` > 0."""
+        return self.num_frames + int(self.goal_conditioned) + int(self.dataset_tokens > 0)
 
     def validate(self) -> None:
         def need(ok: bool, field: str, what: str) -> None:
@@ -155,6 +163,8 @@ class ModelConfig:
         need(self.distance_weight >= 0.0, "distance_weight", "must be >= 0")
         need(self.distance_bins == 0 or self.distance_bins >= 2, "distance_bins",
              "must be 0 (regression, the paper) or >= 2 bins")
+        need(self.dataset_tokens >= 0, "dataset_tokens",
+             "must be 0 (none, the paper) or the number of datasets in the mixture")
 
     def replace(self, **changes) -> ModelConfig:
         """A validated copy with ``changes`` applied."""

@@ -13,9 +13,11 @@ action_pad     bool [B, K]                 True where a step is no label (past t
 distance       float32 [B]                 steps from t to the goal frame
 dropout_seed   int64 [B] (optional)        the sample's key for its dropout and drop-connect
                                            masks in training (:class:`SampleNoise`)
+dataset_id     int64 [B]                   the sample's dataset in the mixture: read only by
+                                           a model with ``dataset_tokens`` > 0 (required then)
 =============  ==========================  ==================================================
 
-(``dataset_id`` and ``domain_id`` may be present; the model does not use them.)
+(``domain_id`` may be present; the model does not use it.)
 """
 
 from __future__ import annotations
@@ -59,6 +61,9 @@ class PolicyModel(nn.Module):
         if c.goal_conditioned:
             shared = weights if c.goal_encoder == c.obs_encoder else None
             self.goal_encoder = ImageEncoder(c.goal_encoder, 6, c.image_size, c.embed_dim, shared)
+        # One learned vector per dataset id, fed as its own token (config.dataset_tokens).
+        self.dataset_embedding = (nn.Embedding(c.dataset_tokens, c.embed_dim)
+                                  if c.dataset_tokens > 0 else None)
         self.transformer = TokenTransformer(c.num_tokens, c.embed_dim, c.heads, c.layers,
                                             c.ff_dim, c.dropout, c.positional_encoding)
         self.action_head: DiffusionHead | DiscreteHead
@@ -81,7 +86,8 @@ class PolicyModel(nn.Module):
     def encode(self, obs: torch.Tensor, goal: torch.Tensor | None,
                goal_mask: torch.Tensor | None,
                obs_tokens: torch.Tensor | None = None,
-               sample_noise: SampleNoise | None = None) -> torch.Tensor:
+               sample_noise: SampleNoise | None = None,
+               dataset_id: torch.Tensor | None = None) -> torch.Tensor:
         """Embedding z float [B, D] of an observation history and goal.
 
         obs uint8 [B, C+1, H, W, 3] (oldest first); goal uint8 [B, H, W, 3]; goal_mask bool [B]
@@ -91,6 +97,9 @@ class PolicyModel(nn.Module):
         [B, C+1, D]: ``obs_encoder`` of each frame, computed by the caller (e.g. kept from
         earlier calls: each frame's token depends on that frame only). ``sample_noise``: the
         per-sample draws of the stochastic layers in training (None: the global RNG).
+        ``dataset_id`` int [B]: which dataset's robot each sample is, for a model with
+        ``dataset_tokens`` (ValueError when it is missing or out of range there); ignored
+        by a model without.
         """
         self.check_images(obs, goal, goal_mask)
         b, t, h, w, _ = obs.shape
@@ -98,8 +107,12 @@ class PolicyModel(nn.Module):
             tokens = self.obs_encoder(obs.reshape(b * t, h, w, 3), sample_noise).view(b, t, -1)
         else:
             tokens = obs_tokens
+        tail: list[torch.Tensor] = []
+        if self.dataset_embedding is not None:
+            self.check_dataset_id(dataset_id, b)
+            tail.append(self.dataset_embedding(dataset_id.to(obs.device)).unsqueeze(1))
         if self.goal_encoder is None:
-            return self.transformer(tokens, None, sample_noise)
+            return self.transformer(torch.cat([tokens, *tail], dim=1), None, sample_noise)
         if goal is None:
             goal_mask = torch.ones(b, dtype=torch.bool, device=obs.device)
             goal_token = tokens.new_zeros(b, 1, tokens.shape[-1])
@@ -110,8 +123,31 @@ class PolicyModel(nn.Module):
             goal_token = torch.where(goal_mask.view(b, 1, 1), torch.zeros_like(goal_token),
                                      goal_token)
         padding = torch.cat([torch.zeros(b, t, dtype=torch.bool, device=obs.device),
-                             goal_mask.view(b, 1)], dim=1)
-        return self.transformer(torch.cat([tokens, goal_token], dim=1), padding, sample_noise)
+                             goal_mask.view(b, 1),
+                             torch.zeros(b, len(tail), dtype=torch.bool, device=obs.device)],
+                            dim=1)
+        return self.transformer(torch.cat([tokens, goal_token, *tail], dim=1), padding,
+                                sample_noise)
+
+    def check_dataset_id(self, dataset_id: torch.Tensor | None, batch: int) -> None:
+        """ValueError unless ``dataset_id`` is an integer tensor [batch] of ids below
+        ``config.dataset_tokens`` (a model without dataset tokens accepts anything)."""
+        n = self.config.dataset_tokens
+        if n == 0:
+            return
+        if dataset_id is None:
+            raise ValueError(f"dataset_id: this model has a token per dataset "
+                             f"(dataset_tokens={n}); pass the dataset id of each sample")
+        if (not isinstance(dataset_id, torch.Tensor) or dataset_id.is_floating_point()
+                or dataset_id.dtype == torch.bool or tuple(dataset_id.shape) != (batch,)):
+            got = (f"{dataset_id.dtype} {list(dataset_id.shape)}"
+                   if isinstance(dataset_id, torch.Tensor) else type(dataset_id).__name__)
+            raise ValueError(f"dataset_id: expected an integer tensor [{batch}], got {got}")
+        # the range needs the values: on the CPU only (no device sync) and not while tracing
+        if (dataset_id.device.type == "cpu" and batch and not torch.compiler.is_compiling()
+                and not 0 <= int(dataset_id.min()) <= int(dataset_id.max()) < n):
+            raise ValueError(f"dataset_id: ids {sorted(set(dataset_id.tolist()))}, this model "
+                             f"has tokens for datasets 0..{n - 1}")
 
     def sample_actions(self, z: torch.Tensor, num_samples: int = 1,
                        generator: torch.Generator | None = None,
@@ -164,7 +200,8 @@ class PolicyModel(nn.Module):
         goal_mask = self._effective_goal_mask(batch)
         seeds = batch.get("dropout_seed")
         draws = SampleNoise(seeds) if self.training and seeds is not None else None
-        z = self.encode(batch["obs"], batch.get("goal"), goal_mask, sample_noise=draws)
+        z = self.encode(batch["obs"], batch.get("goal"), goal_mask, sample_noise=draws,
+                        dataset_id=batch.get("dataset_id"))
         actions = batch["actions"].to(z.dtype)
         if isinstance(self.action_head, DiffusionHead):
             per_entry = self.action_head.loss(z, actions, noise, timesteps, generator)
@@ -250,6 +287,8 @@ class PolicyModel(nn.Module):
         required = ["obs", "actions", "action_pad", "distance"]
         if c.goal_conditioned:
             required += ["goal", "goal_mask"]
+        if c.dataset_tokens:
+            required.append("dataset_id")
         missing = [k for k in required if k not in batch]
         if missing:
             raise ValueError(f"batch: missing key(s) {missing}; expected {required}")
@@ -278,6 +317,7 @@ class PolicyModel(nn.Module):
         if not torch.isfinite(dist).all():
             bad = (~torch.isfinite(dist)).nonzero()[0].tolist()
             raise ValueError(f"distance: non-finite value at sample {bad}; expected steps")
+        self.check_dataset_id(batch.get("dataset_id"), b)
 
 
 def pad_value(actions: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:

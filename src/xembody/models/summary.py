@@ -53,9 +53,10 @@ def flops_per_sample(model: PolicyModel) -> dict[str, int]:
     obs = torch.zeros(1, c.num_frames, s, s, 3, dtype=torch.uint8, device=device)
     goal = torch.zeros(1, s, s, 3, dtype=torch.uint8, device=device)
     mask = torch.zeros(1, dtype=torch.bool, device=device)
+    ids = torch.zeros(1, dtype=torch.long, device=device)
     head = model.action_head
     with torch.no_grad():
-        z = model.encode(obs, goal, mask)
+        z = model.encode(obs, goal, mask, dataset_id=ids)
         if isinstance(head, DiffusionHead):
             x = torch.zeros(1, c.chunk, ACTION_DIM, device=device)
             t = torch.zeros(1, dtype=torch.long, device=device)
@@ -66,7 +67,7 @@ def flops_per_sample(model: PolicyModel) -> dict[str, int]:
             def head_call():
                 return head.logits(z)
 
-        encode = _flops(lambda: model.encode(obs, goal, mask))
+        encode = _flops(lambda: model.encode(obs, goal, mask, dataset_id=ids))
         call = _flops(head_call)
         distance = _flops(lambda: model.predict_distance(z))
         # The reference loop: the model's own arithmetic. (The fast sampler also multiplies

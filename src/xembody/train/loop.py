@@ -289,6 +289,16 @@ def prepare_frame_cache(mixture: Mixture, config: TrainConfig, runtime: Runtime,
     return use
 
 
+def check_dataset_tokens(model_config: ModelConfig, names: list[str], mixture_path) -> None:
+    """ConfigError unless ``model.dataset_tokens`` is 0 or the mixture's dataset count (one
+    token per ``dataset_id`` the sampler hands out)."""
+    n = model_config.dataset_tokens
+    if n and n != len(names):
+        raise ConfigError(f"model.dataset_tokens: {n}, but the mixture {mixture_path} has "
+                          f"{len(names)} dataset(s) {names}; set it to {len(names)} (one token "
+                          "per dataset) or 0 (none)")
+
+
 def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, allow_config_change: bool = False) -> dict[str, Any]:
     """Run (or resume) training as configured; returns ``{"step", "metrics", "checkpoint"}``:
@@ -309,6 +319,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
     model_config, sampling = config.model_config(), config.sampling_config()
     mixture = Mixture(MixtureConfig.from_file(config.mixture_path()), sampling,
                       skip_bad=config.data.skip_bad)
+    check_dataset_tokens(model_config, mixture.names, config.mixture_path())
     # per rank: samples per micro-batch and micro-batches per optimizer step
     micro, accum = _micro_batching(config, runtime.world_size)
 
