@@ -122,7 +122,7 @@ def test_frame_tokens_keep_at_most_their_capacity():
 
 def test_a_failing_compile_falls_back_to_eager_encoding(monkeypatch, caplog):
     def broken(fn, **kwargs):
-        def call(*args):
+        def call(*args, **kwargs):
             raise RuntimeError("no C++ compiler\nmore")
         return call
 

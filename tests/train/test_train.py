@@ -208,7 +208,7 @@ def test_two_process_ddp_matches_single_process(tmp_path, device):
 class ZeroPolicy(torch.nn.Module):
     """Predicts all-zero actions and distance 0, so validation's errors have a known answer."""
 
-    def encode(self, obs, goal, goal_mask):
+    def encode(self, obs, goal, goal_mask, dataset_id=None):
         return torch.zeros(obs.shape[0], 1)
 
     def sample_actions(self, z, num_samples, generator=None):
@@ -282,7 +282,7 @@ def test_validation_turn_gain_is_the_slope_of_sideways_motion(tmp_path):
 class GoalShadePolicy(ZeroPolicy):
     """Reads the goal image's mean grey level as the distance."""
 
-    def encode(self, obs, goal, goal_mask):
+    def encode(self, obs, goal, goal_mask, dataset_id=None):
         return goal.float().mean(dim=(1, 2, 3))[:, None]
 
     def predict_distance(self, z):
