@@ -1,6 +1,7 @@
 """A resume with another seed, batch size, learning rate or schedule is refused unless asked
 for, and then recorded; folders of checkpoint writes a kill interrupted are removed."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -65,3 +66,13 @@ def test_unfinished_checkpoint_folders_are_removed_on_the_next_run(tmp_path):
     train(config(tmp_path, "steps=2"), resume=True, progress=False)
     assert not list(root.glob(".step_*.tmp")) and keep.is_dir()
     assert ckpt.resolve(root).name == "step_0000002"
+
+
+def test_a_checkpoint_without_its_model_config_is_refused_by_name(tmp_path):
+    train(config(tmp_path, "steps=4"), progress=False, stop_after=2)
+    config_file = ckpt.resolve(tmp_path / "checkpoints") / ckpt.CONFIG_FILE
+    written = json.loads(config_file.read_text())
+    del written["model"]  # not read as the default model config
+    config_file.write_text(json.dumps(written))
+    with pytest.raises(ckpt.CheckpointError, match=r"config\.json: bad model config"):
+        train(config(tmp_path, "steps=4"), resume=True, progress=False)

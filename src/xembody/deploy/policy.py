@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from xembody.config import ConfigError, from_dict
+from xembody.config import from_dict
 from xembody.data.alignment import ACTION_DIM, unified_to_navigation
 from xembody.data.normalization import ActionStats
 from xembody.data.registry.spec import DatasetSpec
@@ -197,10 +197,7 @@ class Policy:
         if preset is not None and saved.get("preset") != preset:
             raise ckpt.CheckpointError(f"{folder}: trained with preset {saved.get('preset')!r}, "
                                        f"not {preset!r}")
-        try:
-            model_config = from_dict(ModelConfig, saved["model"])
-        except (KeyError, ConfigError) as exc:
-            raise ckpt.CheckpointError(f"{folder / ckpt.CONFIG_FILE}: bad model config: {exc}") from None
+        model_config = ckpt.read_model_config(folder, saved)
         if weights not in ("ema", "model"):
             raise ValueError(f"weights: expected 'ema' or 'model', got {weights!r}")
         file = folder / (ckpt.EMA_FILE if weights == "ema" else ckpt.MODEL_FILE)

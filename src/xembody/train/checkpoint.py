@@ -28,7 +28,9 @@ from typing import Any
 import torch
 
 from xembody.atomic import atomic_dir, replace_symlink
+from xembody.config import ConfigError, from_dict
 from xembody.data.episode import DataError
+from xembody.models.config import ModelConfig
 
 FORMAT_VERSION = 1
 CONFIG_FILE = "config.json"
@@ -117,6 +119,16 @@ def read_config(ckpt: Path) -> dict[str, Any]:
         raise CheckpointError(f"{file}: checkpoint format {version!r}; this xembody reads format "
                               f"<= {FORMAT_VERSION} (upgrade xembody to load it)")
     return config
+
+
+def read_model_config(ckpt: Path, config: dict[str, Any]) -> ModelConfig:
+    """The model config of checkpoint ``ckpt`` from its config.json dict ``config`` (a field
+    added to ModelConfig since the checkpoint was written reads as its default);
+    CheckpointError when it is missing or invalid."""
+    try:
+        return from_dict(ModelConfig, config["model"])
+    except (KeyError, TypeError, ConfigError) as exc:
+        raise CheckpointError(f"{ckpt / CONFIG_FILE}: bad model config: {exc}") from None
 
 
 def read_normalization(ckpt: Path) -> dict[str, Any]:

@@ -13,8 +13,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from xembody.config import ConfigError, from_dict, to_dict
-from xembody.models.config import ModelConfig
+from xembody.config import ConfigError, to_dict
 from xembody.train import checkpoint as ckpt
 from xembody.train.config import TrainConfig
 
@@ -68,14 +67,6 @@ def clean_stale_temp_dirs(ckpt_root: Path) -> int:
     return len(stale)
 
 
-def _saved_model_config(saved: dict[str, Any]) -> ModelConfig | None:
-    # Through from_dict, so a field added since the checkpoint was written reads as its default.
-    try:
-        return from_dict(ModelConfig, saved.get("model") or {})
-    except ConfigError:
-        return None
-
-
 def resume_from(root: Path, model, ema, optimizer, scheduler, config: TrainConfig,
             model_config, allow_config_change: bool) -> tuple[int, int, list[dict[str, Any]]]:
     """Load ``root/last`` into the model, EMA, optimizer and scheduler; returns its step, its
@@ -88,7 +79,7 @@ def resume_from(root: Path, model, ema, optimizer, scheduler, config: TrainConfi
     if path is None:
         raise ConfigError(f"--resume: no checkpoint to resume from in {root}")
     saved = ckpt.read_config(path)
-    if _saved_model_config(saved) != model_config:
+    if ckpt.read_model_config(path, saved) != model_config:
         raise ConfigError(f"--resume: {path} was trained with another model config "
                           f"(preset {saved.get('preset')!r}); use the run's own config")
     changes = config_changes(saved.get("train") or {}, to_dict(config))
