@@ -11,7 +11,7 @@ import pytest
 from xembody.cli.main import main
 from xembody.eval.agents import AgentSpec
 from xembody.eval.mobile import localized_share, pose_to_node_distances, route_progress
-from xembody.eval.report import write_report
+from xembody.eval.report import markdown_table, write_report
 from xembody.eval.run import evaluate
 from xembody.eval.suites import EvalTask, select_tasks, suite_tasks
 from xembody.sim.expert_eval import expert_success
@@ -35,6 +35,22 @@ def test_expert_agent_reproduces_the_experts_own_success(tmp_path):
     assert "| expert |" in table and "widowx/shelf" in table
     assert json.loads(Path(files["results"]).read_text())["results"][0]["agent"] == "expert"
     assert (tmp_path / "manipulation.png").stat().st_size > 5000
+
+
+def test_the_tables_legend_names_only_what_its_cells_show():
+    def cell(suite, **extra):
+        return {"suite": suite, "success_rate": 0.5, "ci95": (0.2, 0.8), "episodes": 10,
+                "collisions_per_episode": 0.0, **extra}
+
+    manipulation = markdown_table([{"agent": "a", "tasks": {"widowx/shelf": cell("manipulation")}}])
+    assert "| a | 50% [20-80] | 50% |" in manipulation
+    assert "10 seeded episodes" in manipulation
+    assert "coll." not in manipulation and "route" not in manipulation and "loc." not in manipulation
+    navigation = markdown_table([{"agent": "b", "tasks": {"locobot/eval_hallway": cell(
+        "navigation", route_progress=0.9, localized_share=0.25)}}])
+    assert "50% [20-80], coll. 0.00, route 90%, loc. 25%" in navigation
+    assert "coll. = collision events" in navigation and "route = mean share" in navigation
+    assert "loc. = share of the navigator's steps" in navigation
 
 
 def test_random_agent_stays_near_zero():

@@ -147,7 +147,7 @@ def test_budget_scales_steps_and_episodes_with_minimums():
         4000, 2000, 10)
     assert half.arm_train(arm).optim.warmup_steps == 100
     assert [r.episodes for r in tiny.datasets] == [4] * len(study.datasets)
-    assert (half.eval.episodes, tiny.eval.episodes) == (10, 2)
+    assert (half.eval.episodes, tiny.eval.episodes) == (25, 2)
     assert tiny.arm_train(arm).val_samples == 16
     with pytest.raises(ConfigError, match=r"--budget: must be > 0"):
         study.at_budget(0)

@@ -39,13 +39,20 @@ def markdown_table(results: list[dict]) -> str:
             cells.append(cell)
         mean = f"{100 * sum(rates) / len(rates):.0f}%" if rates else "-"
         lines.append(f"| {r['agent']} | " + " | ".join(cells) + f" | {mean} |")
-    episodes = {t["episodes"] for r in results for t in r["tasks"].values()}
-    lines.append("")
-    lines.append(f"Success rate over {'/'.join(map(str, sorted(episodes)))} seeded episodes per "
-                 "cell, with its 95% Wilson interval; coll. = collision events per episode; "
-                 "route = mean share of the map's route driven (the furthest node passed "
-                 "within 0.5 m); loc. = share of the navigator's steps localized within 8 map "
-                 "nodes (2 s of route) of the robot, whether or not the run succeeds.")
+    cells_shown = [t for r in results for t in r["tasks"].values()]
+    episodes = {t["episodes"] for t in cells_shown}
+    # The legend names only what the cells show: a manipulation table has no route or map.
+    legend = [f"Success rate over {'/'.join(map(str, sorted(episodes)))} seeded episodes per "
+              "cell, with its 95% Wilson interval"]
+    if any(t["suite"] != "manipulation" or t["collisions_per_episode"] > 0 for t in cells_shown):
+        legend.append("coll. = collision events per episode")
+    if any("route_progress" in t for t in cells_shown):
+        legend.append("route = mean share of the map's route driven (the furthest node passed "
+                      "within 0.5 m)")
+    if any("localized_share" in t for t in cells_shown):
+        legend.append("loc. = share of the navigator's steps localized within 8 map nodes (2 s "
+                      "of route) of the robot, whether or not the run succeeds")
+    lines += ["", "; ".join(legend) + "."]
     return "\n".join(lines)
 
 
