@@ -9,7 +9,7 @@
 title: "Does manipulation help navigation?"
 reproduces: "the paper's navigation figure (success per robot in the office hallway and kitchen; bars GNM-only, GNM + Manip, GNM + Driving + Manip)"
 limitations:
-  - "every checkpoint trained so far at CPU scale reached 0 of 8 hallway goals (docs/eval.md, layers 1-9): at budget 1 the arms may differ in route progress and collisions only"
+  - "at CPU scale a LoCoBot-only policy reaches the hallway's goal on 60-80% of runs, but every LoCoBot + Jackal + Go1 policy trained so far on 0-65% per cell (a mean of 18-20%), its distance head not localizing in closed loop (docs/eval.md, \"Twice the steps, and a token per robot\"): at budget 1 the arms may differ in route progress and collisions only"
   - "simulator stand-ins for GNM, BDD100K and the manipulation datasets, at CPU scale"
 workers: 2
 datasets:

@@ -7,7 +7,7 @@
 title: "Zero-shot embodiments: Egg Nav/Pick/Place and the Tello"
 reproduces: "the paper's zero-shot rows (Egg Nav / Pick / Place on the mobile manipulator; the Tello's navigation success)"
 limitations:
-  - "every navigation checkpoint trained so far at CPU scale reached 0 of 8 hallway goals (docs/eval.md), so the Nav phase and the Tello may score 0 for both arms at budget 1"
+  - "the Tello reached 0-5% of its goals zero-shot with every navigation checkpoint trained so far at CPU scale, and multi-robot policies 0-65% per cell, a mean of 18-20% (docs/eval.md), so the Nav phase and the Tello may score near 0 for both arms at budget 1"
   - "simulator stand-ins for the mobile ALOHA and the Tello"
 workers: 2
 datasets:
