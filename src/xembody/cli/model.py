@@ -83,6 +83,33 @@ def register(subparsers) -> None:
                             "navigator's next followed node at 1 s spacing)")
     steer.set_defaults(func=_probe_steering)
 
+    fit = sub.add_parser(
+        "probe-fit",
+        help="does the distance head read its own training pairs? underfit or not generalizing",
+        description="Cut pairs from recorded navigation episodes as training does (the "
+                    "history at step t, the same episode's frame t+g as the goal, labelled g) "
+                    "and read the distance head on them, per offset g, from steps on the "
+                    "route (path) and from the steps of an excursion (drift: the view turned "
+                    "away, the goal the route ahead). --split train reads the episodes the "
+                    "checkpoint trained on, val the held-out ones: a head that reads both "
+                    "alike and badly is underfit; one that reads train well does not "
+                    "generalize. Uses the checkpoint's own training mixture unless --mixture.")
+    fit.add_argument("--checkpoint", required=True, help="checkpoint directory (or run folder)")
+    fit.add_argument("--mixture", help="mixture YAML (default: the checkpoint's training mixture)")
+    fit.add_argument("--dataset", action="append", metavar="NAME",
+                     help="only this navigation dataset (repeatable; default all)")
+    fit.add_argument("--split", choices=["train", "val"], default="train",
+                     help="episodes to read (default train: the pairs it learnt from)")
+    fit.add_argument("--episodes", type=int, default=32, help="episodes per dataset (default 32)")
+    fit.add_argument("--per-episode", type=int, default=8,
+                     help="steps per kind (path, drift) per episode (default 8)")
+    fit.add_argument("--offsets", type=int, nargs="+", default=[0, 2, 5, 10, 15, 20],
+                     metavar="G", help="goal offsets in steps (default 0 2 5 10 15 20)")
+    fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--out", help="also write the result as JSON to this file")
+    fit.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    fit.set_defaults(func=_probe_fit)
+
     val = sub.add_parser(
         "validate",
         help="a checkpoint's validation figures on held-out episodes, as training logs them",
@@ -117,11 +144,10 @@ def _emit_json(args, result: dict) -> bool:
 def _validate(args) -> int:
     import torch
 
-    from xembody.config import ConfigError, from_dict
+    from xembody.config import ConfigError
     from xembody.data.mixture import Mixture, MixtureConfig
     from xembody.deploy.policy import Policy
     from xembody.train import checkpoint as ckpt
-    from xembody.train.config import TrainConfig
     from xembody.train.runtime import Runtime
     from xembody.train.validation import validate
 
@@ -129,12 +155,7 @@ def _validate(args) -> int:
         raise ConfigError(f"--samples: must be >= 1, got {args.samples}")
     policy = Policy.from_pretrained(args.checkpoint)
     saved = ckpt.read_config(policy.checkpoint)
-    try:
-        config = (TrainConfig.from_file(args.config) if args.config
-                  else from_dict(TrainConfig, saved["train"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{policy.checkpoint / ckpt.CONFIG_FILE}: no training config to "
-                          f"validate with ({exc}); pass --config") from None
+    config = _training_config(policy, args.config, "validate with", "--config")
     config.val_samples = args.samples
     mixture = Mixture(MixtureConfig.from_file(args.mixture or config.mixture_path()),
                       config.sampling_config())
@@ -147,6 +168,44 @@ def _validate(args) -> int:
     print(f"{policy.checkpoint} (step {saved.get('step')}), {args.samples} held-out samples")
     for key, value in sorted(metrics.items()):
         print(f"  {key:<40} {value:.4f}")
+    return 0
+
+
+def _training_config(policy, config_file: str | None, purpose: str, option: str):
+    """The TrainConfig of ``config_file``, else the one saved in ``policy``'s checkpoint;
+    ConfigError naming the checkpoint's config file and ``option`` when it saved none."""
+    from xembody.config import ConfigError, from_dict
+    from xembody.train import checkpoint as ckpt
+    from xembody.train.config import TrainConfig
+
+    if config_file:
+        return TrainConfig.from_file(config_file)
+    try:
+        return from_dict(TrainConfig, ckpt.read_config(policy.checkpoint)["train"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{policy.checkpoint / ckpt.CONFIG_FILE}: no training config to "
+                          f"{purpose} ({exc}); pass {option}") from None
+
+
+def _probe_fit(args) -> int:
+    from xembody.data.mixture import Mixture, MixtureConfig
+    from xembody.deploy.policy import Policy
+    from xembody.eval.distance_fit import DistanceFitConfig, distance_fit, format_fit
+    from xembody.eval.embedding import probe_sampling
+
+    config = DistanceFitConfig(split=args.split, episodes=args.episodes,
+                               per_episode=args.per_episode, offsets=tuple(args.offsets),
+                               datasets=tuple(args.dataset) if args.dataset else None,
+                               seed=args.seed)
+    config.validate()
+    policy = Policy.from_pretrained(args.checkpoint)
+    mixture_file = args.mixture or _training_config(
+        policy, None, "find its mixture in", "--mixture").mixture_path()
+    mixture = Mixture(MixtureConfig.from_file(mixture_file), probe_sampling(policy))
+    result = distance_fit(policy, mixture, config)
+    result["mixture"] = str(mixture_file)
+    if not _emit_json(args, result):
+        print(format_fit(result))
     return 0
 
 
