@@ -68,6 +68,22 @@ def test_spatial_small_cnn_keeps_the_map_that_the_pooled_one_averages(size, side
     assert encoder(torch.randint(0, 256, (2, size, size, 6), dtype=torch.uint8)).shape == (2, 32)
 
 
+def test_the_wide_cnn_doubles_every_width():
+    small, wide = SmallCNN(6, 64, keep_spatial=True), ImageEncoder("cnn-wide-spatial", 6, 64, 32)
+    convs = [m for m in wide.trunk.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [64, 128, 128, 256]
+    assert convs[0].in_channels == 6 and wide.proj.in_features == 256 * 4 * 4
+    def count(net):
+        return sum(p.numel() for p in net.parameters())
+
+    assert 3.5 < count(wide.trunk) / count(small) < 4.1  # cin x cout per layer: ~4x
+    pooled = ImageEncoder("cnn-wide", 3, 64, 32)
+    assert pooled.trunk.out_features == 256
+    assert pooled(torch.randint(0, 256, (2, 64, 64, 3), dtype=torch.uint8)).shape == (2, 32)
+    with pytest.raises(ConfigError, match=r"encoder 'cnn-huge': unknown.*'cnn-wide-spatial'"):
+        ImageEncoder("cnn-huge", 3, 64, 32)
+
+
 def _b0_file(tmp_path, name="efficientnet-b0"):
     torch.manual_seed(0)
     net = EfficientNet.from_name(name, image_size=32)

@@ -16,10 +16,12 @@ from typing import Literal
 from xembody.config import ConfigError
 
 EFFICIENTNETS: tuple[str, ...] = tuple(f"efficientnet-b{i}" for i in range(8))
-SMALL_CNNS: tuple[str, ...] = ("cnn-small", "cnn-small-spatial")
+SMALL_CNNS: tuple[str, ...] = ("cnn-small", "cnn-small-spatial", "cnn-wide", "cnn-wide-spatial")
 EncoderName = Literal[
     "cnn-small",
     "cnn-small-spatial",
+    "cnn-wide",
+    "cnn-wide-spatial",
     "efficientnet-b0",
     "efficientnet-b1",
     "efficientnet-b2",
@@ -47,7 +49,9 @@ class ModelConfig:
             (efficientnet-pytorch, BatchNorm swapped for GroupNorm), ``cnn-small`` (4 conv
             layers 32-64-64-128, stride 2, GroupNorm, average pooled; ~0.1M parameters, for CPU
             training) or ``cnn-small-spatial`` (the same convolutions, the final
-            ceil(image_size/16)^2 x 128 map flattened instead of pooled, so positions survive).
+            ceil(image_size/16)^2 x 128 map flattened instead of pooled, so positions survive);
+            ``cnn-wide`` / ``cnn-wide-spatial``: the same at twice the widths, 64-128-128-256
+            (~0.4M parameters, about 4x the FLOPs).
         goal_encoder: trunk for the current frame and the goal stacked on channels (6 channels).
             Ignored when ``goal_conditioned`` is false (no goal encoder is built then).
         encoder_weights: optional safetensors file holding an efficientnet-pytorch

@@ -21,6 +21,8 @@ from xembody.models.sample_noise import SampleNoise, drop_rows
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 CNN_SMALL_CHANNELS = (32, 64, 64, 128)
+# The small CNNs by name (without the ``-spatial`` suffix): their 4 layers' widths.
+CNN_CHANNELS = {"cnn-small": CNN_SMALL_CHANNELS, "cnn-wide": (64, 128, 128, 256)}
 
 
 def group_count(channels: int, channels_per_group: int = 16) -> int:
@@ -61,29 +63,31 @@ def _to_groupnorm(bn: nn.BatchNorm2d, channels_per_group: int) -> nn.GroupNorm:
 
 
 class SmallCNN(nn.Module):
-    """4 stride-2 3x3 convolutions (32-64-64-128) with GroupNorm and SiLU.
+    """4 stride-2 3x3 convolutions (``channels``, default 32-64-64-128) with GroupNorm and SiLU.
 
     Input float [N, in_channels, H, W]. ``keep_spatial=False``: average pooled, output
-    [N, 128]. ``keep_spatial=True``: the final ceil(H/16) x ceil(W/16) x 128 map flattened,
-    output [N, 128 * ceil(H/16) * ceil(W/16)] (2048 at 64 px), so *where* a feature fired
-    survives: average pooling keeps only *that* it fired, and a goal-reaching policy must
-    tell the red box on the left from the red box on the right. About 0.1M parameters: the
-    encoder that makes training on a 2-core CPU practical (docs/model.md).
+    [N, C] (C = the last width, 128). ``keep_spatial=True``: the final ceil(H/16) x ceil(W/16)
+    x C map flattened, output [N, C * ceil(H/16) * ceil(W/16)] (2048 at 64 px), so *where* a
+    feature fired survives: average pooling keeps only *that* it fired, and a goal-reaching
+    policy must tell the red box on the left from the red box on the right. About 0.1M
+    parameters at the default widths (0.4M at ``cnn-wide``'s 64-128-128-256): the encoder
+    that makes training on a 2-core CPU practical (docs/model.md).
     """
 
-    def __init__(self, in_channels: int, image_size: int, keep_spatial: bool = False):
+    def __init__(self, in_channels: int, image_size: int, keep_spatial: bool = False,
+                 channels: tuple[int, ...] = CNN_SMALL_CHANNELS):
         super().__init__()
         layers: list[nn.Module] = []
-        for width in CNN_SMALL_CHANNELS:
+        for width in channels:
             layers += [nn.Conv2d(in_channels, width, 3, stride=2, padding=1),
                        nn.GroupNorm(8, width), nn.SiLU()]
             in_channels = width
         side = image_size
-        for _ in CNN_SMALL_CHANNELS:
+        for _ in channels:
             side = (side + 1) // 2
         pool = [] if keep_spatial else [nn.AdaptiveAvgPool2d(1)]
         self.net = nn.Sequential(*layers, *pool, nn.Flatten())
-        self.out_features = CNN_SMALL_CHANNELS[-1] * (side * side if keep_spatial else 1)
+        self.out_features = channels[-1] * (side * side if keep_spatial else 1)
 
     def forward(self, x: torch.Tensor, noise: SampleNoise | None = None) -> torch.Tensor:
         return self.net(x)  # (no stochastic layer: ``noise`` is not drawn from)
@@ -186,7 +190,9 @@ class ImageEncoder(nn.Module):
             if weights is not None:
                 raise ConfigError(f"encoder_weights: only EfficientNet encoders load weights, "
                                   f"the obs_encoder is {name}")
-            self.trunk = SmallCNN(in_channels, image_size, keep_spatial=name == "cnn-small-spatial")
+            base = name.removesuffix("-spatial")
+            self.trunk = SmallCNN(in_channels, image_size, keep_spatial=name != base,
+                                  channels=CNN_CHANNELS[base])
         else:
             raise ConfigError(f"encoder {name!r}: unknown, expected one of "
                               f"{list(SMALL_CNNS) + list(EFFICIENTNETS)}")
