@@ -3,10 +3,10 @@
 # navigation (GNM), driving (BDD100K) or both, at the paper's 50/50 manipulation/navigation
 # rule. Here every dataset is a simulator recording (`xembody sim list`): the WidowX's training
 # tasks for manipulation, the GNM robots' training scenes for GNM, the car for driving.
-# Not run yet. At budget 1 each arm trains cpu-small for 4,000 steps (about 17 minutes at the
-# 4.0 steps/s the demo measured on 2 CPU cores) and evaluates 5 tasks x 50 episodes (about
-# 4 minutes: enough to separate arms 10 points apart where one is near 0% or 100%);
-# `xembody study nav_helps_manip --budget 0.01` checks it in minutes.
+# At budget 1 each arm trains cpu-small for 4,000 steps and evaluates 5 tasks x 50 episodes:
+# 70 minutes in all on 2 CPU cores (recording 16, then 12-13.5 training + 1-1.5 evaluation
+# per arm; results in docs/studies.md). `xembody study nav_helps_manip --budget 0.01` checks
+# it in minutes.
 title: "Does navigation help manipulation?"
 reproduces: "the paper's manipulation table (WidowX success on two-object reach, cluttered grasp, novel cluttered grasp, toy kitchen and shelf; rows Manip-only, GNM + Manip, Driving + Manip, GNM + Driving + Manip)"
 limitations:
