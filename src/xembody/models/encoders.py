@@ -67,9 +67,9 @@ class SmallCNN(nn.Module):
 
     Input float [N, in_channels, H, W]. ``keep_spatial=False``: average pooled, output
     [N, C] (C = the last width, 128). ``keep_spatial=True``: the final ceil(H/16) x ceil(W/16)
-    x C map flattened, output [N, C * ceil(H/16) * ceil(W/16)] (2048 at 64 px), so *where* a
-    feature fired survives: average pooling keeps only *that* it fired, and a goal-reaching
-    policy must tell the red box on the left from the red box on the right. About 0.1M
+    x C map flattened, output [N, C * ceil(H/16) * ceil(W/16)] (2048 at 64 px and C = 128),
+    so *where* a feature fired survives: average pooling keeps only *that* it fired, and a
+    goal-reaching policy must tell the red box on the left from the red box on the right. About 0.1M
     parameters at the default widths (0.4M at ``cnn-wide``'s 64-128-128-256): the encoder
     that makes training on a 2-core CPU practical (docs/model.md).
     """
