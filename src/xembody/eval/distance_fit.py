@@ -126,8 +126,9 @@ def distance_fit(policy, mixture: Mixture, config: DistanceFitConfig) -> dict:
     for index in navigation:
         if config.datasets and index.name not in config.datasets:
             continue
-        entries = [e for e in index.entries[config.split]
-                   if usable_cameras(index, e, mixture.sampling.views)]
+        # each usable episode with its cameras (looked up once)
+        entries = [(e, cams) for e in index.entries[config.split]
+                   if (cams := usable_cameras(index, e, mixture.sampling.views))]
         rng = np.random.default_rng([config.seed, names.index(index.name)])
         chosen = sorted(rng.choice(len(entries), min(config.episodes, len(entries)),
                                    replace=False)) if entries else []
@@ -135,8 +136,8 @@ def distance_fit(policy, mixture: Mixture, config: DistanceFitConfig) -> dict:
             k: {g: [] for g in offsets} for k in KINDS}
         has_drift = False
         for e in chosen:
-            entry = entries[e]
-            camera = usable_cameras(index, entry, mixture.sampling.views)[0]
+            entry, cameras = entries[e]
+            camera = cameras[0]
             actions = entry.actions
             drift = (actions.drift[: entry.length] if actions.drift is not None
                      else np.zeros(entry.length, dtype=bool))
