@@ -192,3 +192,38 @@ def test_bad_sampling_config_names_the_field():
         from_dict(SamplingConfig, {"navigation_far_goal_prob": 1.0})
     with pytest.raises(ConfigError, match="views: expected one of"):
         from_dict(SamplingConfig, {"views": "left_eye"})
+
+
+def test_distance_pairs_are_frames_of_the_episode_labelled_with_their_offset(bridge):
+    from tests.conftest import FIXTURES
+
+    gnm = DatasetIndex(get_spec("go_stanford"), FIXTURES / "gnm/go_stanford", use_cache=False)
+    base = SamplingConfig(context=1, chunk_size=4, navigation_goal_range=(0, 5),
+                          image_size=(16, 16), short_episodes="keep")
+    paired = from_dict(SamplingConfig, {**base.__dict__, "distance_pairs": 3})
+    entry = gnm.entries["train"][0]  # 24 frames
+    frames = gnm.episode(entry).camera(entry.cameras[0])
+    seen = Counter()
+    for t in (0, 10, 21):
+        for i in range(30):
+            plain = draw_sample(gnm, entry, t, np.random.default_rng(i), base)
+            s = draw_sample(gnm, entry, t, np.random.default_rng(i), paired)
+            # drawn last: the sample itself is the one without pairs
+            assert "pair_goals" not in plain and set(s) == set(plain) | {"pair_goals", "pair_distance"}
+            for key in plain:
+                np.testing.assert_array_equal(s[key], plain[key])
+            assert s["pair_goals"].shape == (3, 16, 16, 3) and s["pair_goals"].dtype == np.uint8
+            assert s["pair_distance"].dtype == np.float32
+            for goal, d in zip(s["pair_goals"], s["pair_distance"]):
+                assert 0 <= d <= 5 and t + d <= 23  # clamped to the last frame
+                index = int(t + d)
+                want = preprocess_image(frames.decode_many([index])[0], (16, 16))
+                np.testing.assert_array_equal(goal, want)
+                seen[int(d)] += 1
+    assert set(seen) == set(range(6))  # every offset of the range is drawn
+    # an arm dataset draws its pairs from its own goal range
+    arm = from_dict(SamplingConfig, {**CFG.__dict__, "distance_pairs": 2})
+    s = draw_sample(bridge, bridge.entries["train"][0], 2, np.random.default_rng(0), arm)
+    assert all(4 <= d <= 8 for d in s["pair_distance"])
+    with pytest.raises(ConfigError, match="distance_pairs: must be >= 0"):
+        from_dict(SamplingConfig, {"distance_pairs": -1})

@@ -24,12 +24,12 @@ class IndexReadingModel:
     """Stands in for a trained model whose distance head reads the truth: z is the goal
     frame's index minus the current frame's, recovered from the grey levels."""
 
-    def encode(self, obs, goal, goal_mask, dataset_id=None):
+    def encode_parts(self, obs, goal, goal_mask, dataset_id=None):
         assert not goal_mask.any() and dataset_id is None
         current = obs[:, -1].float().mean(dim=(1, 2, 3)) / LEVEL
-        return (goal.float().mean(dim=(1, 2, 3)) / LEVEL - current).unsqueeze(1)
+        return (goal.float().mean(dim=(1, 2, 3)) / LEVEL - current).unsqueeze(1), None
 
-    def predict_distance(self, z):
+    def predict_distance(self, z, goal_token=None):
         return z[:, 0]
 
 

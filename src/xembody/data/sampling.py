@@ -55,6 +55,13 @@ class SamplingConfig:
             the summed sideways motion of t's action chunk (0 on a straight, largest in a
             corner). 0 (the default) draws every step alike, and the sample stream is the one
             without the option (docs/data.md, "Sampling").
+        distance_pairs: P >= 0 more goals per sample, each a frame of the sample's episode and
+            camera at t + g, g drawn like the sample's own goal offset (clamped to the last
+            frame), delivered as ``pair_goals`` uint8 [P, H, W, 3] and ``pair_distance``
+            float32 [P]: distance labels that a model reading the distance from the goal
+            token (``model.distance_input: goal_token``) learns from at one goal-encoder pass
+            each; augmentation leaves them as recorded. 0 (the default) draws nothing extra, so existing sample streams are
+            unchanged (docs/data.md, "Sampling").
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
             ``navigation.drift_key``: the simulated expert's excursions) like any other; False
             (the default) pads a chunk from its first drift step on, so that the frames a drift
@@ -83,6 +90,7 @@ class SamplingConfig:
     navigation_place_radius: tuple[float, float] = (0.2, 0.3)
     navigation_place_goal_actions: bool = True
     navigation_turn_weight: float = 0.0
+    distance_pairs: int = 0
     imitate_drift: bool = False
     goal_mask_prob: float = 0.5
     image_size: tuple[int, int] = (96, 96)
@@ -118,6 +126,8 @@ class SamplingConfig:
         if not self.navigation_turn_weight >= 0.0:
             raise ConfigError(f"navigation_turn_weight: must be >= 0, got "
                               f"{self.navigation_turn_weight}")
+        if self.distance_pairs < 0:
+            raise ConfigError(f"distance_pairs: must be >= 0, got {self.distance_pairs}")
         if not 0.0 <= self.goal_mask_prob <= 1.0:
             raise ConfigError(f"goal_mask_prob: must be in [0, 1], got {self.goal_mask_prob}")
         if min(self.image_size) < 8:
@@ -158,7 +168,9 @@ def draw_sample(
     ``goal_mask`` bool, ``actions`` float32 [K, 7] (normalized), ``action_pad`` bool [K],
     ``distance`` float32 (steps), plus ``t``, ``goal_index`` (the goal's frame in its episode:
     another one for a place goal), ``place_goal`` bool (the goal is another run's frame) and
-    ``camera_id`` (the camera's position in the spec's camera list) for analysis and debugging.
+    ``camera_id`` (the camera's position in the spec's camera list) for analysis and debugging;
+    with ``config.distance_pairs`` = P > 0 also ``pair_goals`` uint8 [P, H, W, 3] and
+    ``pair_distance`` float32 [P] (drawn last, so the rest of the sample is the one without).
     ``split``: the split ``entry`` is in; place goals come from that split's episodes only.
     ``dataset_id``/``domain_id`` are added by the mixture.
     """
@@ -195,12 +207,19 @@ def draw_sample(
                 raw, pad = np.zeros_like(raw), np.ones_like(pad)
 
     history = history_indices(t, config.context)
-    wanted = sorted(set(history + ([goal_index] if goal_entry is entry else [])))
+    pairs = ([min(t + int(g), entry.length - 1)
+              for g in rng.integers(goal_min, goal_max + 1, size=config.distance_pairs)]
+             if config.distance_pairs else [])
+    wanted = sorted(set(history + pairs + ([goal_index] if goal_entry is entry else [])))
     images = dict(zip(wanted, index.frames_at(entry, camera, wanted, config.image_size)))
     if goal_entry is entry:
         goal = images[goal_index]
     else:
         goal = index.frames_at(goal_entry, camera, [goal_index], config.image_size)[0]
+    extra = {}
+    if config.distance_pairs:
+        extra = {"pair_goals": np.stack([images[i] for i in pairs]),
+                 "pair_distance": np.array([i - t for i in pairs], dtype=np.float32)}
     return {
         "obs": np.stack([images[i] for i in history]),
         "goal": goal,
@@ -212,6 +231,7 @@ def draw_sample(
         "t": np.int64(t),
         "goal_index": np.int64(goal_index),
         "place_goal": np.bool_(goal_entry is not entry),
+        **extra,
     }
 
 

@@ -77,7 +77,7 @@ def _as_uint8_images(value, name: str, per_item_dims: int) -> np.ndarray:
 
 
 class CompiledEncode:
-    """``model.encode`` through ``torch.compile`` (inductor, the weights frozen into the
+    """``model.encode_parts`` through ``torch.compile`` (inductor, the weights frozen into the
     compiled code as constants) for batch-1 calls; other batch sizes run eagerly, so a caller
     that encodes many map nodes at once does not recompile per size.
 
@@ -90,13 +90,15 @@ class CompiledEncode:
 
     def __init__(self, model: PolicyModel):
         self.model = model
-        self.compiled = torch.compile(model.encode, dynamic=False, options={"freezing": True})
+        self.compiled = torch.compile(model.encode_parts, dynamic=False,
+                                      options={"freezing": True})
         self.failed: str | None = None
 
     def __call__(self, obs: torch.Tensor, goal: torch.Tensor | None,
                  goal_mask: torch.Tensor | None,
                  obs_tokens: torch.Tensor | None = None,
-                 dataset_id: torch.Tensor | None = None) -> torch.Tensor:
+                 dataset_id: torch.Tensor | None = None,
+                 ) -> tuple[torch.Tensor, torch.Tensor | None]:
         if self.failed is None and obs.shape[0] == 1:
             self.model.check_images(obs, goal, goal_mask)  # bad input: its own error, eagerly
             self.model.check_dataset_id(dataset_id, 1)
@@ -107,7 +109,7 @@ class CompiledEncode:
                 self.failed = f"{type(exc).__name__}: {first}"
                 log.warning("torch.compile of the encoders failed (%s); encoding eagerly",
                             self.failed)
-        return self.model.encode(obs, goal, goal_mask, obs_tokens, dataset_id=dataset_id)
+        return self.model.encode_parts(obs, goal, goal_mask, obs_tokens, dataset_id=dataset_id)
 
 
 class FrameTokens:
@@ -169,7 +171,7 @@ class Policy:
         self.device = device
         self.checkpoint = checkpoint
         self.sampling = sampling or {}  # the training run's data.sampling, as saved
-        self._encode = CompiledEncode(self.model) if compile else self.model.encode
+        self._encode = CompiledEncode(self.model) if compile else self.model.encode_parts
         self.frame_tokens = (FrameTokens(self.model.obs_encoder, frame_tokens)
                              if frame_tokens > 0 else None)
 
@@ -285,14 +287,15 @@ class Policy:
         if self.frame_tokens is not None:
             tokens = self.frame_tokens(obs.reshape(-1, *obs.shape[2:]), self.device)
             tokens = tokens.view(batch, c.num_frames, -1)
-        z = self._encode(obs_t, goal_t, mask_t, tokens, dataset_id=self.dataset_ids(dataset, batch))
+        z, goal_token = self._encode(obs_t, goal_t, mask_t, tokens,
+                                     dataset_id=self.dataset_ids(dataset, batch))
         if num_samples < 0:
             raise ValueError(f"num_samples: expected >= 0, got {num_samples}")
         if num_samples == 0:
             actions = np.zeros((batch, 0, c.chunk, ACTION_DIM), dtype=np.float32)
         else:
             actions = self.model.sample_actions(z, num_samples, generator=generator).float().cpu().numpy()
-        distance = self.model.predict_distance(z).float().cpu().numpy()
+        distance = self.model.predict_distance(z, goal_token).float().cpu().numpy()
         raw = info.stats.denormalize(actions)
         waypoints = None
         if info.spec.is_navigation:

@@ -11,6 +11,11 @@ goal_mask      bool [B]                    True = goal hidden from the model
 actions        float32 [B, K, 7]           normalized unified actions in [-1, 1]
 action_pad     bool [B, K]                 True where a step is no label (past the episode, drift)
 distance       float32 [B]                 steps from t to the goal frame
+pair_goals     uint8 [B, P, H, W, 3]       (optional) P more goal frames of the sample's
+                                           episode, each read against the current frame by
+                                           the distance head alone (``sampling.distance_pairs``;
+                                           needs ``distance_input: goal_token``)
+pair_distance  float32 [B, P]              (with pair_goals) steps from t to each of them
 dropout_seed   int64 [B] (optional)        the sample's key for its dropout and drop-connect
                                            masks in training (:class:`SampleNoise`)
 dataset_id     int64 [B]                   the sample's dataset in the mixture: read only by
@@ -45,9 +50,10 @@ class PolicyModel(nn.Module):
         load_encoder_weights: read ``config.encoder_weights`` (if set) into the encoders; pass
             False when the weights will come from a checkpoint anyway.
 
-    Main entry points: :meth:`encode` (images -> z [B, D]), :meth:`sample_actions`
-    (z -> [B, S, K, 7]), :meth:`predict_distance` (z -> [B]) and ``forward(batch)`` (the
-    training losses).
+    Main entry points: :meth:`encode` (images -> z [B, D]; :meth:`encode_parts` also returns
+    the goal token), :meth:`sample_actions` (z -> [B, S, K, 7]), :meth:`predict_distance`
+    (z, and the goal token where ``distance_input`` is ``goal_token`` -> [B]) and
+    ``forward(batch)`` (the training losses).
     """
 
     def __init__(self, config: ModelConfig, load_encoder_weights: bool = True):
@@ -88,7 +94,20 @@ class PolicyModel(nn.Module):
                obs_tokens: torch.Tensor | None = None,
                sample_noise: SampleNoise | None = None,
                dataset_id: torch.Tensor | None = None) -> torch.Tensor:
-        """Embedding z float [B, D] of an observation history and goal.
+        """Embedding z float [B, D] of an observation history and goal: :meth:`encode_parts`
+        without the goal token (the arguments and errors are its)."""
+        return self.encode_parts(obs, goal, goal_mask, obs_tokens, sample_noise, dataset_id)[0]
+
+    def encode_parts(self, obs: torch.Tensor, goal: torch.Tensor | None,
+                     goal_mask: torch.Tensor | None,
+                     obs_tokens: torch.Tensor | None = None,
+                     sample_noise: SampleNoise | None = None,
+                     dataset_id: torch.Tensor | None = None,
+                     ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(z float [B, D], goal token float [B, D] or None): the embedding of an observation
+        history and goal, and the goal encoder's token of the (current frame, goal) pair
+        (zeros where the goal is hidden; None without goal conditioning or with every goal
+        hidden by ``goal=None``).
 
         obs uint8 [B, C+1, H, W, 3] (oldest first); goal uint8 [B, H, W, 3]; goal_mask bool [B]
         (True = goal hidden: z then does not depend on the goal image at all). ``goal`` and
@@ -112,13 +131,12 @@ class PolicyModel(nn.Module):
             self.check_dataset_id(dataset_id, b)
             tail.append(self.dataset_embedding(dataset_id.to(obs.device)).unsqueeze(1))
         if self.goal_encoder is None:
-            return self.transformer(torch.cat([tokens, *tail], dim=1), None, sample_noise)
+            return self.transformer(torch.cat([tokens, *tail], dim=1), None, sample_noise), None
         if goal is None:
             goal_mask = torch.ones(b, dtype=torch.bool, device=obs.device)
             goal_token = tokens.new_zeros(b, 1, tokens.shape[-1])
         else:
-            pair = torch.cat([obs[:, -1], goal], dim=-1)
-            goal_token = self.goal_encoder(pair, sample_noise).unsqueeze(1)
+            goal_token = self.encode_goal_pair(obs[:, -1], goal, sample_noise).unsqueeze(1)
             # Zeroing the hidden token as well as masking it keeps z exactly goal-independent.
             goal_token = torch.where(goal_mask.view(b, 1, 1), torch.zeros_like(goal_token),
                                      goal_token)
@@ -126,8 +144,18 @@ class PolicyModel(nn.Module):
                              goal_mask.view(b, 1),
                              torch.zeros(b, len(tail), dtype=torch.bool, device=obs.device)],
                             dim=1)
-        return self.transformer(torch.cat([tokens, goal_token, *tail], dim=1), padding,
-                                sample_noise)
+        z = self.transformer(torch.cat([tokens, goal_token, *tail], dim=1), padding,
+                             sample_noise)
+        return z, (goal_token[:, 0] if goal is not None else None)
+
+    def encode_goal_pair(self, current: torch.Tensor, goal: torch.Tensor,
+                         sample_noise: SampleNoise | None = None) -> torch.Tensor:
+        """The goal encoder's token float [N, D] of current frames and goals, uint8
+        [N, H, W, 3] each (stacked on channels, NoMaD's goal encoder). ValueError for a model
+        without goal conditioning."""
+        if self.goal_encoder is None:
+            raise ValueError("this model is not goal-conditioned: it has no goal encoder")
+        return self.goal_encoder(torch.cat([current, goal], dim=-1), sample_noise)
 
     def check_dataset_id(self, dataset_id: torch.Tensor | None, batch: int) -> None:
         """ValueError unless ``dataset_id`` is an integer tensor [batch] of ids below
@@ -164,9 +192,21 @@ class PolicyModel(nn.Module):
             return self.action_head.sample(z, num_samples, generator, impl=impl)
         return self.action_head.sample(z, num_samples, generator)
 
-    def predict_distance(self, z: torch.Tensor) -> torch.Tensor:
-        """Predicted temporal distance to the goal, float [B] in steps, for z [B, D]."""
-        return self.distance_head(z)
+    def predict_distance(self, z: torch.Tensor,
+                         goal_token: torch.Tensor | None = None) -> torch.Tensor:
+        """Predicted temporal distance to the goal, float [B] in steps, for z [B, D] and the
+        goal token [B, D] of :meth:`encode_parts`, which a model whose ``distance_input`` is
+        ``goal_token`` reads instead of z (ValueError there without it)."""
+        return self.distance_head(self._distance_input(z, goal_token))
+
+    def _distance_input(self, z: torch.Tensor, goal_token: torch.Tensor | None) -> torch.Tensor:
+        if self.config.distance_input == "embedding":
+            return z
+        if goal_token is None:
+            raise ValueError("goal_token: this model reads the distance from the goal "
+                             "encoder's token (distance_input: goal_token); pass the token "
+                             "encode_parts returns, with the goal shown")
+        return goal_token
 
     def forward(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator | None = None,
                 noise: torch.Tensor | None = None, timesteps: torch.Tensor | None = None,
@@ -178,6 +218,8 @@ class PolicyModel(nn.Module):
         entry; only entries of unpadded steps count. The distance loss is the squared error
         per sample (with ``distance_bins``: the cross-entropy of the distance's bin); only
         samples whose goal is visible count.
+
+        With ``pair_goals`` each extra pair counts as one more distance sample.
 
         ``reduction="mean"``: ``loss`` = action loss + distance_weight * ``distance_loss``,
         with the action loss (named ``diffusion_loss`` or ``discrete_loss`` after the head)
@@ -200,16 +242,18 @@ class PolicyModel(nn.Module):
         goal_mask = self._effective_goal_mask(batch)
         seeds = batch.get("dropout_seed")
         draws = SampleNoise(seeds) if self.training and seeds is not None else None
-        z = self.encode(batch["obs"], batch.get("goal"), goal_mask, sample_noise=draws,
-                        dataset_id=batch.get("dataset_id"))
+        z, goal_token = self.encode_parts(batch["obs"], batch.get("goal"), goal_mask,
+                                          sample_noise=draws, dataset_id=batch.get("dataset_id"))
         actions = batch["actions"].to(z.dtype)
         if isinstance(self.action_head, DiffusionHead):
             per_entry = self.action_head.loss(z, actions, noise, timesteps, generator)
         else:
             per_entry = self.action_head.loss(z, actions)
         action_sum, _ = masked_sum(per_entry, ~batch["action_pad"])
-        err = self.distance_head.loss(z, batch["distance"])
+        err = self.distance_head.loss(self._distance_input(z, goal_token), batch["distance"])
         distance_sum, _ = masked_sum(err, ~goal_mask)
+        if "pair_goals" in batch:
+            distance_sum = distance_sum + self._pair_distance_sum(batch, draws)
         action_count, distance_count = self.loss_counts(batch)
         if reduction == "sum":
             return {"action_sum": action_sum, "action_count": action_count,
@@ -229,7 +273,20 @@ class PolicyModel(nn.Module):
         with goal conditioning); on a CPU batch it costs no device sync."""
         pad = batch["action_pad"]
         actions = (~pad).sum(dtype=torch.float32) * ACTION_DIM
-        return actions, (~self._effective_goal_mask(batch)).sum(dtype=torch.float32)
+        distances = (~self._effective_goal_mask(batch)).sum(dtype=torch.float32)
+        if "pair_distance" in batch:
+            distances = distances + float(batch["pair_distance"].numel())
+        return actions, distances
+
+    def _pair_distance_sum(self, batch: Mapping[str, torch.Tensor],
+                           draws: SampleNoise | None) -> torch.Tensor:
+        """The summed distance loss of the batch's extra goal pairs (``pair_goals``), each
+        read by the distance head from the goal encoder's token of (current frame, goal)."""
+        goals, labels = batch["pair_goals"], batch["pair_distance"]
+        b, p = labels.shape
+        current = batch["obs"][:, -1].repeat_interleave(p, dim=0)  # sample-major rows
+        tokens = self.encode_goal_pair(current, goals.reshape(b * p, *goals.shape[2:]), draws)
+        return self.distance_head.loss(tokens, labels.reshape(-1)).sum()
 
     def _effective_goal_mask(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
         obs = batch["obs"]
@@ -318,6 +375,28 @@ class PolicyModel(nn.Module):
             bad = (~torch.isfinite(dist)).nonzero()[0].tolist()
             raise ValueError(f"distance: non-finite value at sample {bad}; expected steps")
         self.check_dataset_id(batch.get("dataset_id"), b)
+        if "pair_goals" in batch or "pair_distance" in batch:
+            self._check_pairs(batch, b)
+
+    def _check_pairs(self, batch: Mapping[str, torch.Tensor], b: int) -> None:
+        c = self.config
+        if c.distance_input != "goal_token":
+            raise ValueError("pair_goals: the batch has extra goal pairs, but this model reads "
+                             "the distance from z (distance_input: embedding); set "
+                             "model.distance_input: goal_token or sampling.distance_pairs: 0")
+        if "pair_goals" not in batch or "pair_distance" not in batch:
+            raise ValueError("batch: pair_goals and pair_distance come together; got only "
+                             + ("pair_goals" if "pair_goals" in batch else "pair_distance"))
+        goals, labels = batch["pair_goals"], batch["pair_distance"]
+        s = c.image_size
+        if (not labels.is_floating_point() or labels.dim() != 2 or labels.shape[0] != b
+                or not torch.isfinite(labels).all()):
+            raise ValueError(f"pair_distance: expected finite float [{b}, P] (steps), got "
+                             f"{labels.dtype} {list(labels.shape)}")
+        p = labels.shape[1]
+        if goals.dtype != torch.uint8 or tuple(goals.shape) != (b, p, s, s, 3):
+            raise ValueError(f"pair_goals: expected uint8 [{b}, {p}, {s}, {s}, 3], got "
+                             f"{goals.dtype} {list(goals.shape)}")
 
 
 def pad_value(actions: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:

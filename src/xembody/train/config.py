@@ -138,8 +138,13 @@ class TrainConfig:
             raise ConfigError(f"batch_size: must be >= 1, got {self.batch_size}")
         if self.micro_batch_size is not None and self.micro_batch_size < 1:
             raise ConfigError(f"micro_batch_size: must be >= 1, got {self.micro_batch_size}")
-        self.model_config()  # preset and overrides are checked at load time
-        self.sampling_config()
+        model = self.model_config()  # preset and overrides are checked at load time
+        sampling = self.sampling_config()
+        if sampling.distance_pairs and model.distance_input != "goal_token":
+            raise ConfigError(
+                f"data.sampling.distance_pairs: {sampling.distance_pairs} extra goal pairs per "
+                f"sample need model.distance_input: goal_token (the model reads the distance "
+                f"from {model.distance_input!r}, which needs a whole forward per pair)")
 
     def model_config(self) -> ModelConfig:
         base = to_dict(get_preset(self.preset))
