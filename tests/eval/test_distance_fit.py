@@ -29,7 +29,7 @@ class IndexReadingModel:
         current = obs[:, -1].float().mean(dim=(1, 2, 3)) / LEVEL
         return (goal.float().mean(dim=(1, 2, 3)) / LEVEL - current).unsqueeze(1), None
 
-    def predict_distance(self, z, goal_token=None):
+    def predict_distance(self, z, pair_token=None):
         return z[:, 0]
 
 

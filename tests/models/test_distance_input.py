@@ -1,6 +1,6 @@
-"""``distance_input: goal_token``: the distance head reads the goal encoder's token of the
+"""``distance_input: pair_encoder``: the distance head reads its own encoder's token of the
 (current frame, goal) pair, and a batch's extra goal pairs (``pair_goals``) train it at one
-goal-encoder pass each."""
+encoder pass each, apart from the action path."""
 
 import pytest
 import torch
@@ -12,7 +12,7 @@ from xembody.models.policy_model import PolicyModel
 PAIRS = 3
 
 
-def _model(distance_input="goal_token"):
+def _model(distance_input="pair_encoder"):
     torch.manual_seed(0)
     config = get_preset("cpu-tiny").replace(distance_bins=8, distance_weight=1.0,
                                             distance_input=distance_input)
@@ -39,13 +39,20 @@ def test_the_reading_depends_on_the_current_frame_and_goal_only(make_batch):
         z2, token2 = model.encode_parts(older, batch["goal"], shown)
         assert not torch.allclose(z, z2)
         torch.testing.assert_close(model.predict_distance(z, token), model.predict_distance(z2, token2))
-        pair = model.encode_goal_pair(batch["obs"][:, -1], batch["goal"])
+        pair = model.encode_distance_pair(batch["obs"][:, -1], batch["goal"])
         torch.testing.assert_close(token, pair)
         torch.testing.assert_close(model.predict_distance(z, token), model.distance_head(pair))
-        with pytest.raises(ValueError, match="goal_token: this model reads the distance"):
+        with pytest.raises(ValueError, match="pair_token: this model reads the distance"):
             model.predict_distance(z)
-    # the paper's head reads z: the older frame changes its reading
+        # a hidden goal: zero token, as the goal token is zeroed
+        _, hidden = model.encode_parts(batch["obs"], batch["goal"], ~shown)
+        assert not hidden.any()
+    # the paper's head reads z: the older frame changes its reading; there is no pair token
     paper = _model("embedding").eval()
+    assert paper.encode_parts(batch["obs"], batch["goal"], shown)[1] is None
+    assert "distance_encoder" not in paper.components() and "distance_encoder" in model.components()
+    with pytest.raises(ValueError, match="has no distance encoder"):
+        paper.encode_distance_pair(batch["obs"][:, -1], batch["goal"])
     with torch.no_grad():
         a = paper.predict_distance(paper.encode(batch["obs"], batch["goal"], shown))
         b = paper.predict_distance(paper.encode(older, batch["goal"], shown))
@@ -62,7 +69,7 @@ def test_extra_pairs_add_their_cross_entropy_to_the_distance_loss(make_batch):
         own = model.distance_head.loss(token, batch["distance"])[visible]
         current = batch["obs"][:, -1].repeat_interleave(PAIRS, dim=0)
         pairs = model.distance_head.loss(
-            model.encode_goal_pair(current, batch["pair_goals"].reshape(-1, *batch["goal"].shape[1:])),
+            model.encode_distance_pair(current, batch["pair_goals"].reshape(-1, *batch["goal"].shape[1:])),
             batch["pair_distance"].reshape(-1))
     expected = torch.cat([own, pairs]).mean()
     torch.testing.assert_close(out["distance_loss"], expected)
@@ -75,15 +82,23 @@ def test_extra_pairs_add_their_cross_entropy_to_the_distance_loss(make_batch):
     torch.testing.assert_close(out2["diffusion_loss"], out["diffusion_loss"])
 
 
-def test_the_distance_loss_trains_the_goal_encoder_and_head_not_the_transformer(make_batch):
+def _trained_parts(model, loss):
+    model.zero_grad()
+    loss.backward()
+    return {name.split(".")[0] for name, p in model.named_parameters()
+            if p.grad is not None and p.grad.any()}
+
+
+def test_the_two_losses_train_apart(make_batch):
+    """The distance loss trains the distance encoder and head only; the action loss every part
+    but those two."""
     model = _model()
     batch = _with_pairs(make_batch(model.config, 4), model.config)
-    model(batch, generator=torch.Generator().manual_seed(0))["distance_loss"].backward()
-    grads = {name: p.grad for name, p in model.named_parameters()}
-    assert all(g is None or not g.any() for n, g in grads.items() if n.startswith("transformer."))
-    assert all(g is None or not g.any() for n, g in grads.items() if n.startswith("obs_encoder."))
-    assert any(g is not None and g.any() for n, g in grads.items() if n.startswith("goal_encoder."))
-    assert any(g is not None and g.any() for n, g in grads.items() if n.startswith("distance_head."))
+    out = model(batch, generator=torch.Generator().manual_seed(0))
+    assert _trained_parts(model, out["distance_loss"]) == {"distance_encoder", "distance_head"}
+    out = model(batch, generator=torch.Generator().manual_seed(0))
+    action = _trained_parts(model, out["diffusion_loss"])
+    assert action == {"obs_encoder", "goal_encoder", "transformer", "action_head"}
 
 
 def test_pairs_train_the_reading_toward_their_labels(make_batch):
@@ -100,7 +115,7 @@ def test_pairs_train_the_reading_toward_their_labels(make_batch):
     model.eval()
     with torch.no_grad():
         current = batch["obs"][:, -1].repeat_interleave(PAIRS, dim=0)
-        tokens = model.encode_goal_pair(current, batch["pair_goals"].reshape(-1, *batch["goal"].shape[1:]))
+        tokens = model.encode_distance_pair(current, batch["pair_goals"].reshape(-1, *batch["goal"].shape[1:]))
         reading = model.distance_head(tokens)
     assert (reading - batch["pair_distance"].reshape(-1)).abs().max() < 0.7
 
@@ -118,6 +133,6 @@ def test_pairs_and_bad_settings_are_refused_by_name(make_batch):
     with pytest.raises(ValueError, match="pair_distance: expected finite float"):
         model(dict(batch, pair_distance=batch["pair_distance"] * float("nan")))
     with pytest.raises(ConfigError, match="distance_input: must be 'embedding'"):
-        get_preset("cpu-tiny").replace(distance_input="transformer")
-    with pytest.raises(ConfigError, match="distance_input: 'goal_token' reads the goal encoder"):
-        get_preset("cpu-tiny").replace(distance_input="goal_token", goal_conditioned=False)
+        get_preset("cpu-tiny").replace(distance_input="goal_token")
+    with pytest.raises(ConfigError, match="distance_input: 'pair_encoder' reads a"):
+        get_preset("cpu-tiny").replace(distance_input="pair_encoder", goal_conditioned=False)

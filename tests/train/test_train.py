@@ -182,24 +182,24 @@ def test_config_errors_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match="batch_size: 8 is not a multiple of micro_batch_size"):
         train(config(tmp_path, "micro_batch_size=3"), progress=False)
     with pytest.raises(ConfigError, match="data.sampling.distance_pairs: 2 extra goal pairs per "
-                                          "sample need model.distance_input: goal_token"):
+                                          "sample need model.distance_input: pair_encoder"):
         config(tmp_path, "data.sampling.distance_pairs=2")
 
 
-def test_a_goal_token_run_trains_on_extra_pairs_and_its_policy_reads_the_pair(tmp_path):
-    """``distance_input: goal_token`` with ``distance_pairs``: trains, validates and writes a
-    checkpoint whose ``predict`` distance is the head's reading of the goal encoder's token
-    of (current frame, goal), whatever the older history frames."""
+def test_a_pair_encoder_run_trains_on_extra_pairs_and_its_policy_reads_the_pair(tmp_path):
+    """``distance_input: pair_encoder`` with ``distance_pairs``: trains, validates and writes a
+    checkpoint whose ``predict`` distance is the head's reading of the distance encoder's
+    token of (current frame, goal), whatever the older history frames."""
     import numpy as np
 
     from xembody.deploy.policy import Policy
 
     run = config(tmp_path, "steps=2", "val_every=2", "ckpt_every=0",
-                 "model.distance_input=goal_token", "model.distance_bins=9",
+                 "model.distance_input=pair_encoder", "model.distance_bins=9",
                  "data.sampling.distance_pairs=2")
     train(run, progress=False)
     policy = Policy.from_pretrained(tmp_path / "checkpoints" / "last")
-    assert policy.config.distance_input == "goal_token"
+    assert policy.config.distance_input == "pair_encoder"
     s = policy.config.image_size
     rng = np.random.default_rng(0)
     obs = rng.integers(0, 256, (3, policy.config.num_frames, s, s, 3), dtype=np.uint8)
@@ -209,7 +209,7 @@ def test_a_goal_token_run_trains_on_extra_pairs_and_its_policy_reads_the_pair(tm
     a = policy.predict(obs, goal, dataset="go_stanford", num_samples=0).distance
     b = policy.predict(older, goal, dataset="go_stanford", num_samples=0).distance
     with torch.no_grad():
-        pair = policy.model.encode_goal_pair(torch.from_numpy(obs[:, -1]), torch.from_numpy(goal))
+        pair = policy.model.encode_distance_pair(torch.from_numpy(obs[:, -1]), torch.from_numpy(goal))
         want = policy.model.distance_head(pair).numpy()
     np.testing.assert_allclose(a, want, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(b, want, rtol=1e-5, atol=1e-5)
@@ -246,7 +246,7 @@ class ZeroPolicy(torch.nn.Module):
     def sample_actions(self, z, num_samples, generator=None):
         return torch.zeros(z.shape[0], num_samples, 8, 7)
 
-    def predict_distance(self, z, goal_token=None):
+    def predict_distance(self, z, pair_token=None):
         return torch.zeros(z.shape[0])
 
 
@@ -317,7 +317,7 @@ class GoalShadePolicy(ZeroPolicy):
     def encode_parts(self, obs, goal, goal_mask, dataset_id=None):
         return goal.float().mean(dim=(1, 2, 3))[:, None], None
 
-    def predict_distance(self, z, goal_token=None):
+    def predict_distance(self, z, pair_token=None):
         return z[:, 0]
 
 

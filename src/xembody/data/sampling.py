@@ -58,9 +58,9 @@ class SamplingConfig:
         distance_pairs: P >= 0 more goals per sample, each a frame of the sample's episode and
             camera at t + g, g drawn like the sample's own goal offset (clamped to the last
             frame), delivered as ``pair_goals`` uint8 [P, H, W, 3] and ``pair_distance``
-            float32 [P]: distance labels that a model reading the distance from the goal
-            token (``model.distance_input: goal_token``) learns from at one goal-encoder pass
-            each; augmentation leaves them as recorded. 0 (the default) draws nothing extra, so existing sample streams are
+            float32 [P]: distance labels that a model with a distance encoder
+            (``model.distance_input: pair_encoder``) learns from at one encoder pass each;
+            augmentation leaves them as recorded. 0 (the default) draws nothing extra, so existing sample streams are
             unchanged (docs/data.md, "Sampling").
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
             ``navigation.drift_key``: the simulated expert's excursions) like any other; False

@@ -287,7 +287,7 @@ class Policy:
         if self.frame_tokens is not None:
             tokens = self.frame_tokens(obs.reshape(-1, *obs.shape[2:]), self.device)
             tokens = tokens.view(batch, c.num_frames, -1)
-        z, goal_token = self._encode(obs_t, goal_t, mask_t, tokens,
+        z, pair_token = self._encode(obs_t, goal_t, mask_t, tokens,
                                      dataset_id=self.dataset_ids(dataset, batch))
         if num_samples < 0:
             raise ValueError(f"num_samples: expected >= 0, got {num_samples}")
@@ -295,7 +295,7 @@ class Policy:
             actions = np.zeros((batch, 0, c.chunk, ACTION_DIM), dtype=np.float32)
         else:
             actions = self.model.sample_actions(z, num_samples, generator=generator).float().cpu().numpy()
-        distance = self.model.predict_distance(z, goal_token).float().cpu().numpy()
+        distance = self.model.predict_distance(z, pair_token).float().cpu().numpy()
         raw = info.stats.denormalize(actions)
         waypoints = None
         if info.spec.is_navigation:

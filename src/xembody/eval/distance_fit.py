@@ -157,11 +157,11 @@ def distance_fit(policy, mixture: Mixture, config: DistanceFitConfig) -> dict:
                 obs = np.stack([np.stack([frames[i] for i in history_indices(t, context)])
                                 for _, t, _ in part])
                 goal = np.stack([frames[t + g] for _, t, g in part])
-                z, goal_token = policy.model.encode_parts(
+                z, pair_token = policy.model.encode_parts(
                     torch.from_numpy(obs).to(policy.device), torch.from_numpy(goal).to(policy.device),
                     torch.zeros(len(part), dtype=torch.bool, device=policy.device),
                     dataset_id=policy.dataset_ids(index.name, len(part)))
-                reading = (policy.model.predict_distance(z, goal_token)
+                reading = (policy.model.predict_distance(z, pair_token)
                            .float().cpu().numpy().reshape(-1))
                 for (kind, t, g), r in zip(part, reading):
                     pairs[kind][g].append((float(r), turn_degrees(actions.yaw, t, t + g)))

@@ -92,11 +92,12 @@ class ModelConfig:
             cross-entropy and reads the expected bin (:class:`~xembody.models.heads.DistanceHead`).
             For navigation goals 0-M use N = M + 1: far goals (labelled M) share the last bin.
         distance_input: what the distance head reads. ``embedding`` (the paper): z, the
-            transformer's output over the history and goal tokens. ``goal_token``: the goal
-            encoder's token of the (current frame, goal) pair, so the distance is learnt by
-            the goal encoder alone and a sample's extra goal pairs
-            (``sampling.distance_pairs``) cost one goal-encoder pass each, not a whole
-            forward (docs/model.md, "Where the distance head reads").
+            transformer's output over the history and goal tokens. ``pair_encoder``: the
+            token of its own encoder (the goal encoder's architecture, separate weights) of
+            the (current frame, goal) pair, so the distance is learnt apart from the action
+            path and a sample's extra goal pairs (``sampling.distance_pairs``) cost one
+            encoder pass each, not a whole forward (docs/model.md, "Where the distance head
+            reads").
         goal_conditioned: False hides the goal from the model always (the paper's ablation).
         dataset_tokens: 0 (the paper, NoMaD, GNM: the policy is told nothing of the robot)
             or the number of datasets of the training mixture: one more transformer token, a
@@ -131,7 +132,7 @@ class ModelConfig:
     discrete_sampling: Literal["argmax", "sample"] = "argmax"
     distance_weight: float = 0.001
     distance_bins: int = 0
-    distance_input: Literal["embedding", "goal_token"] = "embedding"
+    distance_input: Literal["embedding", "pair_encoder"] = "embedding"
     goal_conditioned: bool = True
     dataset_tokens: int = 0
 
@@ -174,11 +175,11 @@ class ModelConfig:
         need(self.distance_weight >= 0.0, "distance_weight", "must be >= 0")
         need(self.distance_bins == 0 or self.distance_bins >= 2, "distance_bins",
              "must be 0 (regression, the paper) or >= 2 bins")
-        need(self.distance_input in ("embedding", "goal_token"), "distance_input",
-             "must be 'embedding' (the paper) or 'goal_token'")
+        need(self.distance_input in ("embedding", "pair_encoder"), "distance_input",
+             "must be 'embedding' (the paper) or 'pair_encoder'")
         need(self.distance_input == "embedding" or self.goal_conditioned, "distance_input",
-             "'goal_token' reads the goal encoder's token, which a model with "
-             "goal_conditioned: false does not have")
+             "'pair_encoder' reads a (current frame, goal) pair, which a model with "
+             "goal_conditioned: false never sees")
         need(self.dataset_tokens >= 0, "dataset_tokens",
              "must be 0 (none, the paper) or the number of datasets in the mixture")
 

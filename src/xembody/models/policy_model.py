@@ -14,7 +14,7 @@ distance       float32 [B]                 steps from t to the goal frame
 pair_goals     uint8 [B, P, H, W, 3]       (optional) P more goal frames of the sample's
                                            episode, each read against the current frame by
                                            the distance head alone (``sampling.distance_pairs``;
-                                           needs ``distance_input: goal_token``)
+                                           needs ``distance_input: pair_encoder``)
 pair_distance  float32 [B, P]              (with pair_goals) steps from t to each of them
 dropout_seed   int64 [B] (optional)        the sample's key for its dropout and drop-connect
                                            masks in training (:class:`SampleNoise`)
@@ -51,9 +51,9 @@ class PolicyModel(nn.Module):
             False when the weights will come from a checkpoint anyway.
 
     Main entry points: :meth:`encode` (images -> z [B, D]; :meth:`encode_parts` also returns
-    the goal token), :meth:`sample_actions` (z -> [B, S, K, 7]), :meth:`predict_distance`
-    (z, and the goal token where ``distance_input`` is ``goal_token`` -> [B]) and
-    ``forward(batch)`` (the training losses).
+    the distance encoder's pair token), :meth:`sample_actions` (z -> [B, S, K, 7]),
+    :meth:`predict_distance` (z, and the pair token where ``distance_input`` is
+    ``pair_encoder`` -> [B]) and ``forward(batch)`` (the training losses).
     """
 
     def __init__(self, config: ModelConfig, load_encoder_weights: bool = True):
@@ -67,6 +67,9 @@ class PolicyModel(nn.Module):
         if c.goal_conditioned:
             shared = weights if c.goal_encoder == c.obs_encoder else None
             self.goal_encoder = ImageEncoder(c.goal_encoder, 6, c.image_size, c.embed_dim, shared)
+        # The distance head's own encoder of the (current frame, goal) pair (distance_input).
+        self.distance_encoder = (ImageEncoder(c.goal_encoder, 6, c.image_size, c.embed_dim)
+                                 if c.distance_input == "pair_encoder" else None)
         # One learned vector per dataset id, fed as its own token (config.dataset_tokens).
         self.dataset_embedding = (nn.Embedding(c.dataset_tokens, c.embed_dim)
                                   if c.dataset_tokens > 0 else None)
@@ -85,9 +88,12 @@ class PolicyModel(nn.Module):
 
     def components(self) -> dict[str, nn.Module | None]:
         """The five parts, by name (``goal_encoder`` is None without goal conditioning)."""
-        return {"obs_encoder": self.obs_encoder, "goal_encoder": self.goal_encoder,
-                "transformer": self.transformer, "action_head": self.action_head,
-                "distance_head": self.distance_head}
+        parts = {"obs_encoder": self.obs_encoder, "goal_encoder": self.goal_encoder,
+                 "transformer": self.transformer, "action_head": self.action_head,
+                 "distance_head": self.distance_head}
+        if self.distance_encoder is not None:
+            parts["distance_encoder"] = self.distance_encoder
+        return parts
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor | None,
                goal_mask: torch.Tensor | None,
@@ -104,10 +110,10 @@ class PolicyModel(nn.Module):
                      sample_noise: SampleNoise | None = None,
                      dataset_id: torch.Tensor | None = None,
                      ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """(z float [B, D], goal token float [B, D] or None): the embedding of an observation
-        history and goal, and the goal encoder's token of the (current frame, goal) pair
-        (zeros where the goal is hidden; None without goal conditioning or with every goal
-        hidden by ``goal=None``).
+        """(z float [B, D], pair token float [B, D] or None): the embedding of an observation
+        history and goal, and, for a model with ``distance_input: pair_encoder``, the
+        distance encoder's token of the (current frame, goal) pair (zeros where the goal is
+        hidden; None for other models and with every goal hidden by ``goal=None``).
 
         obs uint8 [B, C+1, H, W, 3] (oldest first); goal uint8 [B, H, W, 3]; goal_mask bool [B]
         (True = goal hidden: z then does not depend on the goal image at all). ``goal`` and
@@ -136,7 +142,8 @@ class PolicyModel(nn.Module):
             goal_mask = torch.ones(b, dtype=torch.bool, device=obs.device)
             goal_token = tokens.new_zeros(b, 1, tokens.shape[-1])
         else:
-            goal_token = self.encode_goal_pair(obs[:, -1], goal, sample_noise).unsqueeze(1)
+            pair = torch.cat([obs[:, -1], goal], dim=-1)
+            goal_token = self.goal_encoder(pair, sample_noise).unsqueeze(1)
             # Zeroing the hidden token as well as masking it keeps z exactly goal-independent.
             goal_token = torch.where(goal_mask.view(b, 1, 1), torch.zeros_like(goal_token),
                                      goal_token)
@@ -146,16 +153,20 @@ class PolicyModel(nn.Module):
                             dim=1)
         z = self.transformer(torch.cat([tokens, goal_token, *tail], dim=1), padding,
                              sample_noise)
-        return z, (goal_token[:, 0] if goal is not None else None)
+        if self.distance_encoder is None or goal is None:
+            return z, None
+        pair_token = self.encode_distance_pair(obs[:, -1], goal, sample_noise)
+        return z, torch.where(goal_mask.view(b, 1), torch.zeros_like(pair_token), pair_token)
 
-    def encode_goal_pair(self, current: torch.Tensor, goal: torch.Tensor,
-                         sample_noise: SampleNoise | None = None) -> torch.Tensor:
-        """The goal encoder's token float [N, D] of current frames and goals, uint8
-        [N, H, W, 3] each (stacked on channels, NoMaD's goal encoder). ValueError for a model
-        without goal conditioning."""
-        if self.goal_encoder is None:
-            raise ValueError("this model is not goal-conditioned: it has no goal encoder")
-        return self.goal_encoder(torch.cat([current, goal], dim=-1), sample_noise)
+    def encode_distance_pair(self, current: torch.Tensor, goal: torch.Tensor,
+                             sample_noise: SampleNoise | None = None) -> torch.Tensor:
+        """The distance encoder's token float [N, D] of current frames and goals, uint8
+        [N, H, W, 3] each, stacked on channels as the goal encoder takes them. ValueError for
+        a model without one (``distance_input`` other than ``pair_encoder``)."""
+        if self.distance_encoder is None:
+            raise ValueError("this model has no distance encoder (distance_input: "
+                             f"{self.config.distance_input}); its distance head reads z")
+        return self.distance_encoder(torch.cat([current, goal], dim=-1), sample_noise)
 
     def check_dataset_id(self, dataset_id: torch.Tensor | None, batch: int) -> None:
         """ValueError unless ``dataset_id`` is an integer tensor [batch] of ids below
@@ -193,20 +204,20 @@ class PolicyModel(nn.Module):
         return self.action_head.sample(z, num_samples, generator)
 
     def predict_distance(self, z: torch.Tensor,
-                         goal_token: torch.Tensor | None = None) -> torch.Tensor:
+                         pair_token: torch.Tensor | None = None) -> torch.Tensor:
         """Predicted temporal distance to the goal, float [B] in steps, for z [B, D] and the
-        goal token [B, D] of :meth:`encode_parts`, which a model whose ``distance_input`` is
-        ``goal_token`` reads instead of z (ValueError there without it)."""
-        return self.distance_head(self._distance_input(z, goal_token))
+        pair token [B, D] of :meth:`encode_parts`, which a model whose ``distance_input`` is
+        ``pair_encoder`` reads instead of z (ValueError there without it)."""
+        return self.distance_head(self._distance_input(z, pair_token))
 
-    def _distance_input(self, z: torch.Tensor, goal_token: torch.Tensor | None) -> torch.Tensor:
-        if self.config.distance_input == "embedding":
+    def _distance_input(self, z: torch.Tensor, pair_token: torch.Tensor | None) -> torch.Tensor:
+        if self.distance_encoder is None:
             return z
-        if goal_token is None:
-            raise ValueError("goal_token: this model reads the distance from the goal "
-                             "encoder's token (distance_input: goal_token); pass the token "
+        if pair_token is None:
+            raise ValueError("pair_token: this model reads the distance from its distance "
+                             "encoder's token (distance_input: pair_encoder); pass the token "
                              "encode_parts returns, with the goal shown")
-        return goal_token
+        return pair_token
 
     def forward(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator | None = None,
                 noise: torch.Tensor | None = None, timesteps: torch.Tensor | None = None,
@@ -242,7 +253,7 @@ class PolicyModel(nn.Module):
         goal_mask = self._effective_goal_mask(batch)
         seeds = batch.get("dropout_seed")
         draws = SampleNoise(seeds) if self.training and seeds is not None else None
-        z, goal_token = self.encode_parts(batch["obs"], batch.get("goal"), goal_mask,
+        z, pair_token = self.encode_parts(batch["obs"], batch.get("goal"), goal_mask,
                                           sample_noise=draws, dataset_id=batch.get("dataset_id"))
         actions = batch["actions"].to(z.dtype)
         if isinstance(self.action_head, DiffusionHead):
@@ -250,7 +261,7 @@ class PolicyModel(nn.Module):
         else:
             per_entry = self.action_head.loss(z, actions)
         action_sum, _ = masked_sum(per_entry, ~batch["action_pad"])
-        err = self.distance_head.loss(self._distance_input(z, goal_token), batch["distance"])
+        err = self.distance_head.loss(self._distance_input(z, pair_token), batch["distance"])
         distance_sum, _ = masked_sum(err, ~goal_mask)
         if "pair_goals" in batch:
             distance_sum = distance_sum + self._pair_distance_sum(batch, draws)
@@ -281,11 +292,11 @@ class PolicyModel(nn.Module):
     def _pair_distance_sum(self, batch: Mapping[str, torch.Tensor],
                            draws: SampleNoise | None) -> torch.Tensor:
         """The summed distance loss of the batch's extra goal pairs (``pair_goals``), each
-        read by the distance head from the goal encoder's token of (current frame, goal)."""
+        read by the distance head from the distance encoder's token of (current frame, goal)."""
         goals, labels = batch["pair_goals"], batch["pair_distance"]
         b, p = labels.shape
         current = batch["obs"][:, -1].repeat_interleave(p, dim=0)  # sample-major rows
-        tokens = self.encode_goal_pair(current, goals.reshape(b * p, *goals.shape[2:]), draws)
+        tokens = self.encode_distance_pair(current, goals.reshape(b * p, *goals.shape[2:]), draws)
         return self.distance_head.loss(tokens, labels.reshape(-1)).sum()
 
     def _effective_goal_mask(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
@@ -380,10 +391,10 @@ class PolicyModel(nn.Module):
 
     def _check_pairs(self, batch: Mapping[str, torch.Tensor], b: int) -> None:
         c = self.config
-        if c.distance_input != "goal_token":
+        if c.distance_input != "pair_encoder":
             raise ValueError("pair_goals: the batch has extra goal pairs, but this model reads "
                              "the distance from z (distance_input: embedding); set "
-                             "model.distance_input: goal_token or sampling.distance_pairs: 0")
+                             "model.distance_input: pair_encoder or sampling.distance_pairs: 0")
         if "pair_goals" not in batch or "pair_distance" not in batch:
             raise ValueError("batch: pair_goals and pair_distance come together; got only "
                              + ("pair_goals" if "pair_goals" in batch else "pair_distance"))

@@ -56,7 +56,7 @@ def flops_per_sample(model: PolicyModel) -> dict[str, int]:
     ids = torch.zeros(1, dtype=torch.long, device=device)
     head = model.action_head
     with torch.no_grad():
-        z, goal_token = model.encode_parts(obs, goal, mask, dataset_id=ids)
+        z, pair_token = model.encode_parts(obs, goal, mask, dataset_id=ids)
         if isinstance(head, DiffusionHead):
             x = torch.zeros(1, c.chunk, ACTION_DIM, device=device)
             t = torch.zeros(1, dtype=torch.long, device=device)
@@ -69,7 +69,7 @@ def flops_per_sample(model: PolicyModel) -> dict[str, int]:
 
         encode = _flops(lambda: model.encode(obs, goal, mask, dataset_id=ids))
         call = _flops(head_call)
-        distance = _flops(lambda: model.predict_distance(z, goal_token))
+        distance = _flops(lambda: model.predict_distance(z, pair_token))
         # The reference loop: the model's own arithmetic. (The fast sampler also multiplies
         # the zero taps of its polyphase transposed convs, a few percent more on paper.)
         sample = _flops(lambda: model.sample_actions(z, 1, impl="reference"))

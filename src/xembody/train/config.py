@@ -140,10 +140,10 @@ class TrainConfig:
             raise ConfigError(f"micro_batch_size: must be >= 1, got {self.micro_batch_size}")
         model = self.model_config()  # preset and overrides are checked at load time
         sampling = self.sampling_config()
-        if sampling.distance_pairs and model.distance_input != "goal_token":
+        if sampling.distance_pairs and model.distance_input != "pair_encoder":
             raise ConfigError(
                 f"data.sampling.distance_pairs: {sampling.distance_pairs} extra goal pairs per "
-                f"sample need model.distance_input: goal_token (the model reads the distance "
+                f"sample need model.distance_input: pair_encoder (the model reads the distance "
                 f"from {model.distance_input!r}, which needs a whole forward per pair)")
 
     def model_config(self) -> ModelConfig:

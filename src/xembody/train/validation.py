@@ -56,10 +56,10 @@ def validate(model: torch.nn.Module, mixture: Mixture, config: TrainConfig, runt
             mask = torch.full_like(batch["goal_mask"], hidden)
             with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
                                 enabled=runtime.amp_dtype is not None):
-                z, goal_token = model.encode_parts(batch["obs"], batch["goal"], mask,
+                z, pair_token = model.encode_parts(batch["obs"], batch["goal"], mask,
                                                    dataset_id=batch.get("dataset_id"))
                 actions = model.sample_actions(z, 1, generator=generator)[:, 0].float()
-                distance = model.predict_distance(z, goal_token).float()
+                distance = model.predict_distance(z, pair_token).float()
             err = ((actions - batch["actions"]) ** 2).mean(-1)
             dist_err = (distance - batch["distance"]).abs()
             turn = (actions[..., SIDEWAYS] * valid).sum(1)
@@ -117,10 +117,10 @@ def _place_distance_error(model, mixture: Mixture, config: TrainConfig, runtime:
             continue
         with torch.autocast(runtime.device.type, dtype=runtime.amp_dtype,
                             enabled=runtime.amp_dtype is not None):
-            z, goal_token = model.encode_parts(batch["obs"][rows], batch["goal"][rows],
+            z, pair_token = model.encode_parts(batch["obs"][rows], batch["goal"][rows],
                                                batch["goal_mask"][rows],
                                                dataset_id=batch["dataset_id"][rows])
-            distance = model.predict_distance(z, goal_token).float()
+            distance = model.predict_distance(z, pair_token).float()
         err = (distance - batch["distance"][rows]).abs()
         for prefix, keep in _domain_rows(batch["domain_id"][rows], err):
             acc = sums.setdefault(prefix, [0.0, 0])
