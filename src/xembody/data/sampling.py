@@ -60,8 +60,8 @@ class SamplingConfig:
             frame), delivered as ``pair_goals`` uint8 [P, H, W, 3] and ``pair_distance``
             float32 [P]: distance labels that a model with a distance encoder
             (``model.distance_input: pair_encoder``) learns from at one encoder pass each;
-            augmentation leaves them as recorded. 0 (the default) draws nothing extra, so existing sample streams are
-            unchanged (docs/data.md, "Sampling").
+            augmentation leaves them as recorded. 0 (the default) draws nothing extra, so
+            existing sample streams are unchanged (docs/data.md, "Sampling").
         imitate_drift: learn the waypoints of steps a dataset marks as drift (its spec's
             ``navigation.drift_key``: the simulated expert's excursions) like any other; False
             (the default) pads a chunk from its first drift step on, so that the frames a drift

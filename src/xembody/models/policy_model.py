@@ -101,7 +101,7 @@ class PolicyModel(nn.Module):
                sample_noise: SampleNoise | None = None,
                dataset_id: torch.Tensor | None = None) -> torch.Tensor:
         """Embedding z float [B, D] of an observation history and goal: :meth:`encode_parts`
-        without the goal token (the arguments and errors are its)."""
+        without the pair token (the arguments and errors are its)."""
         return self.encode_parts(obs, goal, goal_mask, obs_tokens, sample_noise, dataset_id)[0]
 
     def encode_parts(self, obs: torch.Tensor, goal: torch.Tensor | None,
