@@ -280,7 +280,8 @@ class PolicyModel(nn.Module):
     def loss_counts(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """What the two losses average over, as float32 0-d tensors on the batch's device: the
         action entries of unpadded steps (unpadded steps x 7) and the samples whose goal the
-        model sees (none without goal conditioning). Needs ``action_pad`` (and ``goal_mask``
+        model sees (none without goal conditioning) plus the batch's extra goal pairs
+        (``pair_distance``, each one distance sample). Needs ``action_pad`` (and ``goal_mask``
         with goal conditioning); on a CPU batch it costs no device sync."""
         pad = batch["action_pad"]
         actions = (~pad).sum(dtype=torch.float32) * ACTION_DIM
