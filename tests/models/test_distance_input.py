@@ -12,10 +12,10 @@ from xembody.models.policy_model import PolicyModel
 PAIRS = 3
 
 
-def _model(distance_input="pair_encoder"):
+def _model(distance_input="pair_encoder", **changes):
     torch.manual_seed(0)
     config = get_preset("cpu-tiny").replace(distance_bins=8, distance_weight=1.0,
-                                            distance_input=distance_input)
+                                            distance_input=distance_input, **changes)
     return PolicyModel(config)
 
 
@@ -99,6 +99,44 @@ def test_the_two_losses_train_apart(make_batch):
     out = model(batch, generator=torch.Generator().manual_seed(0))
     action = _trained_parts(model, out["diffusion_loss"])
     assert action == {"obs_encoder", "goal_encoder", "transformer", "action_head"}
+
+
+def test_a_second_head_on_z_trains_the_action_path_and_the_navigator_reads_the_pair(make_batch):
+    """``embedding_distance_head``: the paper's head on z adds its loss (averaged over the
+    visible goals) and trains the goal encoder and transformer through z; the pair head keeps
+    its own loss and parts, and ``predict_distance`` is still the pair head's reading."""
+    model = _model(embedding_distance_head=True).eval()
+    batch = _with_pairs(make_batch(model.config, 4), model.config)
+    batch["goal_mask"][:] = torch.tensor([False, True, False, False])
+    out = model(batch, generator=torch.Generator().manual_seed(0))
+    without = _model().eval()
+    without.load_state_dict(model.state_dict(), strict=False)  # the same weights, one head less
+    base = without(batch, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(out["distance_loss"], base["distance_loss"])
+    torch.testing.assert_close(out["diffusion_loss"], base["diffusion_loss"])
+    visible = ~batch["goal_mask"]
+    with torch.no_grad():
+        z, token = model.encode_parts(batch["obs"], batch["goal"], batch["goal_mask"])
+        on_z = model.embedding_distance_head.loss(z, batch["distance"])[visible].mean()
+        torch.testing.assert_close(model.predict_distance(z, token), model.distance_head(token))
+    torch.testing.assert_close(out["embedding_distance_loss"], on_z)
+    torch.testing.assert_close(out["loss"], out["diffusion_loss"] + out["distance_loss"] + on_z)
+    assert "embedding_distance_loss" not in base
+    counts = model.loss_counts(batch)
+    assert (counts.distances.item(), counts.embedding_distances.item()) == (3 + 4 * PAIRS, 3)
+    assert without.loss_counts(batch).embedding_distances.item() == 0
+    sums = model(batch, reduction="sum", generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(sums["embedding_distance_sum"] / 3, on_z)
+    assert "embedding_distance_head" in model.components()
+    # gradients: the head on z reaches the action path; the pair head's loss stays apart
+    model.train()
+    out = model(batch, generator=torch.Generator().manual_seed(0))
+    assert _trained_parts(model, out["embedding_distance_loss"]) == {
+        "obs_encoder", "goal_encoder", "transformer", "embedding_distance_head"}
+    out = model(batch, generator=torch.Generator().manual_seed(0))
+    assert _trained_parts(model, out["distance_loss"]) == {"distance_encoder", "distance_head"}
+    with pytest.raises(ConfigError, match="embedding_distance_head: is a second distance head"):
+        get_preset("cpu-tiny").replace(embedding_distance_head=True)
 
 
 def test_pairs_train_the_reading_toward_their_labels(make_batch):

@@ -67,8 +67,8 @@ def test_targets_are_checked_once_per_micro_batch_on_the_cpu(tmp_path, monkeypat
 def test_the_counts_are_the_models(tmp_path):
     _, model_config, learner = _setup(tmp_path)
     batch = _batch(model_config, 4, 1)
-    actions, visible = learner.model.loss_counts(batch)
-    assert (actions.item(), visible.item()) == ((4 * model_config.chunk - 3) * 7, 2)
+    actions, visible, on_z = learner.model.loss_counts(batch)
+    assert (actions.item(), visible.item(), on_z.item()) == ((4 * model_config.chunk - 3) * 7, 2, 0)
     terms = learner.model({k: v for k, v in batch.items() if k not in ("noise", "timesteps")},
                           reduction="sum")
     assert terms["action_count"].item() == actions.item()

@@ -187,19 +187,24 @@ def test_config_errors_name_the_field(tmp_path):
 
 
 def test_a_pair_encoder_run_trains_on_extra_pairs_and_its_policy_reads_the_pair(tmp_path):
-    """``distance_input: pair_encoder`` with ``distance_pairs``: trains, validates and writes a
+    """``distance_input: pair_encoder`` with ``distance_pairs`` (and the second head on z):
+    trains, logs both distance losses, validates and writes a
     checkpoint whose ``predict`` distance is the head's reading of the distance encoder's
     token of (current frame, goal), whatever the older history frames."""
     import numpy as np
 
     from xembody.deploy.policy import Policy
 
-    run = config(tmp_path, "steps=2", "val_every=2", "ckpt_every=0",
+    run = config(tmp_path, "steps=2", "val_every=2", "ckpt_every=0", "log_every=1",
                  "model.distance_input=pair_encoder", "model.distance_bins=9",
-                 "data.sampling.distance_pairs=2")
-    train(run, progress=False)
+                 "model.embedding_distance_head=true", "data.sampling.distance_pairs=2")
+    metrics = train(run, progress=False)["metrics"]
     policy = Policy.from_pretrained(tmp_path / "checkpoints" / "last")
-    assert policy.config.distance_input == "pair_encoder"
+    assert policy.config.distance_input == "pair_encoder" and policy.config.embedding_distance_head
+    assert metrics["train/embedding_distance_loss"] > 0
+    assert metrics["train/loss"] == pytest.approx(
+        metrics["train/diffusion_loss"] + policy.config.distance_weight
+        * (metrics["train/distance_loss"] + metrics["train/embedding_distance_loss"]), rel=1e-5)
     s = policy.config.image_size
     rng = np.random.default_rng(0)
     obs = rng.integers(0, 256, (3, policy.config.num_frames, s, s, 3), dtype=np.uint8)

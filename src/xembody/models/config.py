@@ -98,6 +98,11 @@ class ModelConfig:
             path and a sample's extra goal pairs (``sampling.distance_pairs``) cost one
             encoder pass each, not a whole forward (docs/model.md, "Where the distance head
             reads").
+        embedding_distance_head: with ``distance_input: pair_encoder``, also keep the
+            paper's distance head on z and train it with the same loss and weight: an
+            auxiliary objective of the goal encoder and transformer that the action head
+            drives on. The navigator still reads the pair encoder's head
+            (:meth:`PolicyModel.predict_distance`).
         goal_conditioned: False hides the goal from the model always (the paper's ablation).
         dataset_tokens: 0 (the paper, NoMaD, GNM: the policy is told nothing of the robot)
             or the number of datasets of the training mixture: one more transformer token, a
@@ -133,6 +138,7 @@ class ModelConfig:
     distance_weight: float = 0.001
     distance_bins: int = 0
     distance_input: Literal["embedding", "pair_encoder"] = "embedding"
+    embedding_distance_head: bool = False
     goal_conditioned: bool = True
     dataset_tokens: int = 0
 
@@ -180,6 +186,10 @@ class ModelConfig:
         need(self.distance_input == "embedding" or self.goal_conditioned, "distance_input",
              "'pair_encoder' reads a (current frame, goal) pair, which a model with "
              "goal_conditioned: false never sees")
+        need(not self.embedding_distance_head or self.distance_input == "pair_encoder",
+             "embedding_distance_head", "is a second distance head beside the pair encoder's "
+             "(distance_input: pair_encoder); with distance_input: embedding the one head "
+             "already reads z")
         need(self.dataset_tokens >= 0, "dataset_tokens",
              "must be 0 (none, the paper) or the number of datasets in the mixture")
 

@@ -28,7 +28,7 @@ dataset_id     int64 [B]                   the sample's dataset in the mixture: 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import torch
 from torch import nn
@@ -40,6 +40,14 @@ from xembody.models.encoders import ImageEncoder
 from xembody.models.heads import DiscreteHead, DistanceHead, masked_sum
 from xembody.models.sample_noise import SampleNoise
 from xembody.models.transformer import TokenTransformer
+
+
+class LossCounts(NamedTuple):
+    """What the training losses average over (float32 0-d tensors), :meth:`PolicyModel.loss_counts`."""
+
+    actions: torch.Tensor  # action entries of unpadded steps
+    distances: torch.Tensor  # readings of the distance head the navigator reads
+    embedding_distances: torch.Tensor  # readings of the head on z (embedding_distance_head)
 
 
 class PolicyModel(nn.Module):
@@ -85,6 +93,9 @@ class PolicyModel(nn.Module):
             self.action_head = DiscreteHead(c.embed_dim, c.chunk, ACTION_DIM, c.num_bins,
                                             c.discrete_sampling)
         self.distance_head = DistanceHead(c.embed_dim, c.distance_bins)
+        # The paper's head on z, kept beside the pair encoder's as an auxiliary loss only.
+        self.embedding_distance_head = (DistanceHead(c.embed_dim, c.distance_bins)
+                                        if c.embedding_distance_head else None)
 
     def components(self) -> dict[str, nn.Module | None]:
         """The five parts, by name (``goal_encoder`` is None without goal conditioning)."""
@@ -93,6 +104,8 @@ class PolicyModel(nn.Module):
                  "distance_head": self.distance_head}
         if self.distance_encoder is not None:
             parts["distance_encoder"] = self.distance_encoder
+        if self.embedding_distance_head is not None:
+            parts["embedding_distance_head"] = self.embedding_distance_head
         return parts
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor | None,
@@ -232,12 +245,17 @@ class PolicyModel(nn.Module):
 
         With ``pair_goals`` each extra pair counts as one more distance sample.
 
-        ``reduction="mean"``: ``loss`` = action loss + distance_weight * ``distance_loss``,
-        with the action loss (named ``diffusion_loss`` or ``discrete_loss`` after the head)
-        averaged over the counted entries and ``distance_loss`` over the counted samples (0
-        when none counts). ``reduction="sum"``: ``action_sum``, ``action_count``,
-        ``distance_sum``, ``distance_count`` (:meth:`loss_counts`), for a caller that
-        normalizes by counts gathered over micro-batches and ranks.
+        With ``embedding_distance_head`` the head on z adds its own distance loss
+        (``embedding_distance_loss``, averaged over the samples whose goal is visible).
+
+        ``reduction="mean"``: ``loss`` = action loss + distance_weight * (``distance_loss`` +
+        ``embedding_distance_loss``), with the action loss (named ``diffusion_loss`` or
+        ``discrete_loss`` after the head) averaged over the counted entries and each distance
+        loss over its counted samples (0 when none counts; the second only with that head).
+        ``reduction="sum"``: ``action_sum``, ``action_count``, ``distance_sum``,
+        ``distance_count``, ``embedding_distance_sum``, ``embedding_distance_count`` (0
+        without the head; :meth:`loss_counts`), for a caller that normalizes by counts
+        gathered over micro-batches and ranks.
 
         ``noise`` / ``timesteps`` fix the diffusion draws (see :meth:`DiffusionHead.loss`);
         otherwise they come from ``generator`` or the global RNG. The discrete head ignores
@@ -265,30 +283,44 @@ class PolicyModel(nn.Module):
         distance_sum, _ = masked_sum(err, ~goal_mask)
         if "pair_goals" in batch:
             distance_sum = distance_sum + self._pair_distance_sum(batch, draws)
-        action_count, distance_count = self.loss_counts(batch)
+        embedding_sum = torch.zeros((), dtype=distance_sum.dtype, device=distance_sum.device)
+        if self.embedding_distance_head is not None:
+            embedding_sum, _ = masked_sum(self.embedding_distance_head.loss(z, batch["distance"]),
+                                          ~goal_mask)
+        counts = self.loss_counts(batch)
         if reduction == "sum":
-            return {"action_sum": action_sum, "action_count": action_count,
-                    "distance_sum": distance_sum, "distance_count": distance_count}
-        action_loss = action_sum / action_count.clamp(min=1)
-        distance_loss = distance_sum / distance_count.clamp(min=1)
-        return {
-            "loss": action_loss + self.config.distance_weight * distance_loss,
+            return {"action_sum": action_sum, "action_count": counts.actions,
+                    "distance_sum": distance_sum, "distance_count": counts.distances,
+                    "embedding_distance_sum": embedding_sum,
+                    "embedding_distance_count": counts.embedding_distances}
+        action_loss = action_sum / counts.actions.clamp(min=1)
+        distance_loss = distance_sum / counts.distances.clamp(min=1)
+        embedding_loss = embedding_sum / counts.embedding_distances.clamp(min=1)
+        out = {
+            "loss": action_loss + self.config.distance_weight * (distance_loss + embedding_loss),
             f"{self.config.head}_loss": action_loss,
             "distance_loss": distance_loss,
         }
+        if self.embedding_distance_head is not None:
+            out["embedding_distance_loss"] = embedding_loss
+        return out
 
-    def loss_counts(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """What the two losses average over, as float32 0-d tensors on the batch's device: the
-        action entries of unpadded steps (unpadded steps x 7) and the samples whose goal the
+    def loss_counts(self, batch: Mapping[str, torch.Tensor]) -> LossCounts:
+        """What the losses average over, as float32 0-d tensors on the batch's device: the
+        action entries of unpadded steps (unpadded steps x 7); the samples whose goal the
         model sees (none without goal conditioning) plus the batch's extra goal pairs
-        (``pair_distance``, each one distance sample). Needs ``action_pad`` (and ``goal_mask``
-        with goal conditioning); on a CPU batch it costs no device sync."""
+        (``pair_distance``, each one distance sample); and, for ``embedding_distance_head``,
+        the samples whose goal the model sees again (0 without that head). Needs
+        ``action_pad`` (and ``goal_mask`` with goal conditioning); on a CPU batch it costs no
+        device sync."""
         pad = batch["action_pad"]
         actions = (~pad).sum(dtype=torch.float32) * ACTION_DIM
-        distances = (~self._effective_goal_mask(batch)).sum(dtype=torch.float32)
+        visible = (~self._effective_goal_mask(batch)).sum(dtype=torch.float32)
+        distances = visible
         if "pair_distance" in batch:
             distances = distances + float(batch["pair_distance"].numel())
-        return actions, distances
+        embedding = visible if self.embedding_distance_head is not None else torch.zeros_like(visible)
+        return LossCounts(actions, distances, embedding)
 
     def _pair_distance_sum(self, batch: Mapping[str, torch.Tensor],
                            draws: SampleNoise | None) -> torch.Tensor:

@@ -110,14 +110,17 @@ class Learner:
 @dataclass
 class StepMetrics:
     """What :func:`optimizer_step` returns for logging: the step's action and distance losses
-    (each normalized by its global count, summed over ranks), the total loss, the gradient norm
-    before clipping, and the learning rate the schedule gives the NEXT step."""
+    (each normalized by its global count, summed over ranks; ``embedding_distance_loss`` is
+    the loss of the model's head on z, 0 without ``embedding_distance_head``), the total
+    loss, the gradient norm before clipping, and the learning rate the schedule gives the
+    NEXT step."""
 
     action_loss: float
     distance_loss: float
     loss: float
     grad_norm: float
     lr: float
+    embedding_distance_loss: float = 0.0
 
 
 def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]], step: int,
@@ -141,13 +144,13 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
     model = learner.model
     world, accum = runtime.world_size, len(micro_batches)
     # 1. check the targets and count what the losses average over, on the CPU, then over ranks
-    counts = [0.0, 0.0]
+    counts = [0.0, 0.0, 0.0]
     for batch in micro_batches:
         model.check_targets(batch)
         counts = [c + float(n) for c, n in zip(counts, model.loss_counts(batch))]
-    action_count, distance_count = all_reduce(counts, runtime)
+    action_count, distance_count, embedding_count = all_reduce(counts, runtime)
     # 2. forward and backward of each micro-batch; DDP all-reduces the gradients on the last
-    sums = torch.zeros(2, dtype=torch.float64, device=runtime.device)  # the step's two losses
+    sums = torch.zeros(3, dtype=torch.float64, device=runtime.device)  # the step's losses
     for j, batch in enumerate(micro_batches):
         batch = to_device(batch, runtime.device)
         noise, timesteps = batch.pop("noise"), batch.pop("timesteps")
@@ -161,13 +164,15 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
                                          reduction="sum", checked=True)
             action = terms["action_sum"] / max(1.0, action_count)
             distance = terms["distance_sum"] / max(1.0, distance_count)
+            embedding = terms["embedding_distance_sum"] / max(1.0, embedding_count)
             # DDP averages gradients over ranks; the global normalization wants their sum
-            loss = (action + model_config.distance_weight * distance) * world
+            loss = (action + model_config.distance_weight * (distance + embedding)) * world
             loss.backward()
-        sums += torch.stack([action.detach(), distance.detach()]).double() * world
+        sums += torch.stack([action.detach(), distance.detach(), embedding.detach()]).double() * world
     # 3. the gradient norm, clipped; one device sync reads it with the losses
     grad_norm = _clip_gradients(model, config.optim.grad_clip)
-    action_part, distance_part, norm = torch.cat([sums, grad_norm.double().view(1)]).tolist()
+    action_part, distance_part, embedding_part, norm = torch.cat(
+        [sums, grad_norm.double().view(1)]).tolist()
     if not math.isfinite(norm):
         raise FloatingPointError(f"step {step}: gradient norm is {norm}; stopping "
                                  "(check the data for extreme values or lower optim.lr)")
@@ -177,11 +182,11 @@ def optimizer_step(learner: Learner, micro_batches: list[dict[str, torch.Tensor]
     learner.scheduler.step()
     learner.ema.update_parameters(model)
     # 5. the losses of the whole global batch, for the logs
-    action_part, distance_part = (v / world for v in all_reduce([action_part, distance_part],
-                                                                runtime))
+    action_part, distance_part, embedding_part = (
+        v / world for v in all_reduce([action_part, distance_part, embedding_part], runtime))
     return StepMetrics(action_part, distance_part,
-                       action_part + model_config.distance_weight * distance_part, norm,
-                       learner.scheduler.get_last_lr()[0])
+                       action_part + model_config.distance_weight * (distance_part + embedding_part),
+                       norm, learner.scheduler.get_last_lr()[0], embedding_part)
 
 
 def _clip_gradients(model: torch.nn.Module, max_norm: float) -> torch.Tensor:
@@ -382,7 +387,7 @@ def train(config: TrainConfig, *, resume: bool = False, progress: bool = True,
             bar.update(1)
             bar.set_postfix(loss=f"{result.loss:.4f}")
         if step % config.log_every == 0 or step == config.steps:
-            metrics = {**_train_metrics(result, model_config.head), **window.rates()}
+            metrics = {**_train_metrics(result, model_config), **window.rates()}
             logger.log(metrics, step)
             window = _Window()
         if config.val_every and step % config.val_every == 0 or step == config.steps:
@@ -415,11 +420,14 @@ def _micro_batching(config: TrainConfig, world: int) -> tuple[int, int]:
     return micro, config.batch_size // (micro * world)
 
 
-def _train_metrics(result: StepMetrics, head: str) -> dict[str, float]:
+def _train_metrics(result: StepMetrics, model_config: ModelConfig) -> dict[str, float]:
     """The ``train/...`` figures of one step, as TensorBoard shows them."""
-    return {"train/loss": result.loss, f"train/{head}_loss": result.action_loss,
-            "train/distance_loss": result.distance_loss, "train/lr": result.lr,
-            "train/grad_norm": result.grad_norm}
+    metrics = {"train/loss": result.loss, f"train/{model_config.head}_loss": result.action_loss,
+               "train/distance_loss": result.distance_loss, "train/lr": result.lr,
+               "train/grad_norm": result.grad_norm}
+    if model_config.embedding_distance_head:
+        metrics["train/embedding_distance_loss"] = result.embedding_distance_loss
+    return metrics
 
 
 class _Window:
