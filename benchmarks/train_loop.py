@@ -15,7 +15,10 @@ runs, each in a fresh process, one after another in this run:
   recording, its default data path;
 - ``upper bound``: the same loop fed ONE in-memory batch over and over (its loader replaced):
   everything of a step except getting samples; ``model-only step``: forward, backward, clip,
-  AdamW on that batch (``benchmarks/train_step.py``'s loop), without EMA, noise draws or logging.
+  AdamW on that batch (``benchmarks/train_step.py``'s loop), without EMA, noise draws or logging;
+- ``glibc malloc defaults``: the frame-cache loop (0 workers) and the model-only step with
+  ``keep_freed_memory=false`` (:mod:`xembody.cpu_malloc` not applied), the baseline of that
+  setting in the same run.
 
 ``--set KEY=VALUE`` changes every run's training config, e.g. the navigation recipe of
 docs/training.md (place goals need ``--runs-per-route 4``)::
@@ -111,6 +114,8 @@ def overrides(args, variant: dict) -> list[str]:
         out.append(f"data.frame_cache={'true' if variant['cache'] else 'false'}")
     if variant.get("compile"):
         out.append("compile=true")
+    if variant.get("malloc_defaults"):
+        out.append("keep_freed_memory=false")
     return out + list(args.set or [])
 
 
@@ -178,12 +183,15 @@ def run_model_only(args, variant: dict) -> dict:
     """Forward/backward/clip/AdamW of the configured model on one real batch (train_step.py)."""
     import torch
 
+    from xembody.cpu_malloc import keep_freed_memory
     from xembody.data.loader import make_loader
     from xembody.data.mixture import Mixture, MixtureConfig
     from xembody.models.policy_model import PolicyModel
     from xembody.train.config import TrainConfig
 
     config = TrainConfig.from_file(args.config, overrides(args, variant))
+    if config.keep_freed_memory:  # as the loop's runtime does on the CPU
+        keep_freed_memory()
     mixture = Mixture(MixtureConfig.from_file(config.mixture_path()), config.sampling_config())
     loader, _ = make_loader(mixture, config.batch_size, seed=0, num_workers=0)
     batch = next(iter(loader))
@@ -226,9 +234,13 @@ def variants(args) -> list[dict]:
         for w in args.workers:
             out.append({"name": f"{tag}loop, frame cache, {w} workers", "kind": "loop",
                         "cache": True, "workers": w, **p})
+        out.append({"name": f"{tag}loop, frame cache, 0 workers, glibc malloc defaults",
+                    "kind": "loop", "cache": True, "workers": 0, "malloc_defaults": True, **p})
         out.append({"name": f"{tag}upper bound: loop on one in-memory batch", "kind": "upper",
                     "cache": False, "workers": 0, **p})
         out.append({"name": f"{tag}model-only step (in-memory batch)", "kind": "model", **p})
+        out.append({"name": f"{tag}model-only step, glibc malloc defaults", "kind": "model",
+                    "malloc_defaults": True, **p})
         if args.compile:
             out.append({"name": f"{tag}loop, frame cache, 0 workers, compiled", "kind": "loop",
                         "cache": True, "workers": 0, "compile": True, **p})

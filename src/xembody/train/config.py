@@ -106,6 +106,9 @@ class TrainConfig:
         channels_last: channels-last memory format for the convolutions on CUDA.
         compile: ``torch.compile`` the model.
         threads: torch intra-op threads (default: torch's choice).
+        keep_freed_memory: on the CPU, tell glibc's malloc to keep the memory torch frees for
+            the next step instead of unmapping it (:mod:`xembody.cpu_malloc`; process-wide,
+            changes no result; the process's memory stays at its peak).
         wandb_project: also log to Weights & Biases (needs ``wandb`` installed and logged in).
     """
 
@@ -128,6 +131,7 @@ class TrainConfig:
     channels_last: bool = True
     compile: bool = False
     threads: int | None = None
+    keep_freed_memory: bool = True
     wandb_project: str | None = None
     base_dir: str = "."
 

@@ -4,7 +4,8 @@ autocast dtype; and the two helpers the loop and validation share.
 :func:`setup_runtime` reads torchrun's environment (``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK``;
 one process without them), picks the device (``config.device``; ``auto``: this rank's GPU if
 CUDA is available, else the CPU) and initializes the process group (NCCL on GPU, gloo on CPU)
-when there are several ranks. Raises ConfigError for a CUDA device on a machine without CUDA.
+when there are several ranks. On the CPU it sets glibc's malloc to keep freed memory
+(``config.keep_freed_memory``, :mod:`xembody.cpu_malloc`). Raises ConfigError for a CUDA device on a machine without CUDA.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import torch
 import torch.distributed as dist
 
 from xembody.config import ConfigError
+from xembody.cpu_malloc import keep_freed_memory
 from xembody.train.config import TrainConfig
 
 
@@ -57,6 +59,8 @@ def setup_runtime(config: TrainConfig) -> Runtime:
     amp = torch.bfloat16 if precision == "bf16" else None
     if config.threads:
         torch.set_num_threads(config.threads)
+    if device.type == "cpu" and config.keep_freed_memory:
+        keep_freed_memory()
     return Runtime(rank, world, local_rank, device, amp)
 
 
