@@ -126,7 +126,9 @@ class FrameStore:
     @property
     def array(self) -> np.ndarray:
         if self._array is None:
-            self._array = np.load(self.frames_file, mmap_mode="r")
+            # a plain ndarray over the mapping: np.memmap's Python-level __getitem__ cost a
+            # sample's frame read a fifth of its time (cProfile of the cached sample path)
+            self._array = np.load(self.frames_file, mmap_mode="r").view(np.ndarray)
         return self._array
 
     def take(self, entry: EpisodeEntry, indices) -> np.ndarray:

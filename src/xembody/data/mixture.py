@@ -202,6 +202,7 @@ class Mixture:
                                        [ix.num_episodes("train") for ix in self.indexes])
         self._tables = {split: self._step_table(split) for split in ("train", "val")}
         self._turn_tables = self._turn_table()
+        self._split_weights: dict[str, np.ndarray] = {}  # split_weights, once per split
 
     def with_sampling(self, **changes) -> Mixture:
         """This mixture (the same opened indexes) cutting samples with ``changes`` to its
@@ -282,12 +283,15 @@ class Mixture:
         return [ix.name for ix in self.indexes]
 
     def split_weights(self, split: str) -> np.ndarray:
-        """Dataset probabilities for ``split``; datasets without episodes there get 0."""
-        present = np.array([len(t) > 0 and t[-1] > 0 for t in self._tables[split]])
-        if not present.any():
-            raise ConfigError(f"no dataset of the mixture has {split} episodes")
-        w = self.weights * present
-        return w / w.sum()
+        """Dataset probabilities for ``split``; datasets without episodes there get 0.
+        ConfigError when no dataset has any."""
+        if split not in self._split_weights:
+            present = np.array([len(t) > 0 and t[-1] > 0 for t in self._tables[split]])
+            if not present.any():
+                raise ConfigError(f"no dataset of the mixture has {split} episodes")
+            w = self.weights * present
+            self._split_weights[split] = w / w.sum()
+        return self._split_weights[split]
 
     def sample(self, i: int, seed: int, split: str = "train",
                noise: NoiseDraws | None = None) -> dict[str, np.ndarray]:
