@@ -59,10 +59,7 @@ class DemoPlan:
     nav_excursion_rate: float = 0.2
 
 
-# 4,000 steps: about the minutes 2,000 took before glibc's malloc kept freed memory
-# (docs/training.md); the LoCoBot-only recipe reached the held-out hallway's and kitchen's
-# goals in 75% / 45% of 20 runs at 4,000 steps against 70% / 25% at 2,000 (docs/eval.md).
-FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=4000,
+FULL = DemoPlan(reach_episodes=1500, nav_trajectories=300, car_clips=40, train_steps=2000,
                 batch_size=64, eval_episodes=20, nav_eval_episodes=8)
 QUICK = DemoPlan(reach_episodes=24, nav_trajectories=8, car_clips=0, train_steps=30,
                  batch_size=16, eval_episodes=2, nav_eval_episodes=2)
