@@ -187,7 +187,8 @@ def test_study_list_and_help(capsys):
 def test_how_a_run_executes_is_not_in_the_fingerprint(tmp_path):
     data = smoke_data()
     base = load_study(write(tmp_path, data))
-    data["train"].update(threads=2, log_every=1, ckpt_every=5, keep_checkpoints=9)
+    data["train"].update(threads=2, log_every=1, ckpt_every=5, keep_checkpoints=9,
+                         keep_freed_memory=False)
     data["train"]["data"]["num_workers"] = 1
     faster = load_study(write(tmp_path, data))
     assert [fingerprint(faster.arm_material(a)) for a in faster.arms] == [
