@@ -10,7 +10,8 @@ import torch
 from xembody.config import ConfigError, from_dict
 from xembody.data.formats.gnm import write_gnm_dataset
 from xembody.data.loader import make_loader
-from xembody.data.mixture import Mixture, MixtureConfig, NoiseDraws, mixture_weights
+from xembody.data.mixture import (Mixture, MixtureConfig, NoiseDraws, mixture_weights,
+                                  sample_generator)
 from xembody.data.registry import get_spec
 from xembody.data.sampling import SamplingConfig
 
@@ -85,6 +86,21 @@ def test_drawn_shares_follow_the_weights(mixture):
     s = mixture.sample(0, seed=0)
     assert int(s["domain_id"]) == ["manipulation", "navigation", "driving"].index(
         mixture.indexes[int(s["dataset_id"])].spec.domain)
+
+
+def test_a_sample_draws_from_numpy_default_rng_of_its_seed_and_position(mixture):
+    # the stream's contract, kept by the faster generator and dataset draw: sample i of seed s
+    # is default_rng([s, i, split, attempt]) and its first draw is Generator.choice(p=weights)
+    for split, code in (("train", 0), ("val", 1)):
+        weights = mixture.split_weights(split)
+        for i in range(200):
+            reference = np.random.default_rng([5, i, code, 0]).choice(len(weights), p=weights)
+            assert int(mixture.sample(i, seed=5, split=split)["dataset_id"]) == reference
+    for words in ((0, 0, 0, 0), (7, 2**32 - 1, 1, 3), (2**40 + 5, 3, 0, 0), (1, 2**63, 0, 1)):
+        np.testing.assert_array_equal(sample_generator(*words).integers(1 << 62, size=6),
+                                      np.random.default_rng(list(words)).integers(1 << 62, size=6))
+    with pytest.raises(ValueError):
+        sample_generator(-1, 0)
 
 
 def test_validation_episodes_never_overlap_training(mixture):

@@ -80,7 +80,13 @@ class ResumableSampler(Sampler[int]):
 
 def collate(samples: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
     """Stack samples into a batch of tensors (uint8 images stay uint8: 4x less to move)."""
-    return {key: torch.from_numpy(np.stack([s[key] for s in samples])) for key in samples[0]}
+    batch = {}
+    for key in samples[0]:
+        values = [s[key] for s in samples]
+        # scalars: one array() call, where stack() would make a view of each first
+        batch[key] = torch.from_numpy(np.array(values) if np.ndim(values[0]) == 0
+                                      else np.stack(values))
+    return batch
 
 
 def make_loader(

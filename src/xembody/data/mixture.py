@@ -168,6 +168,16 @@ def mixture_weights(config: MixtureConfig, specs: list[DatasetSpec], trajectorie
     return weights / weights.sum()
 
 
+def sample_generator(*words: int) -> np.random.Generator:
+    """``np.random.default_rng(list(words))``, the same stream, built in a third of the time:
+    SeedSequence takes an array of uint32 words as it is, where a list of ints goes through a
+    per-item conversion (an int under 2^32 is one word either way). ValueError for a negative
+    word, as default_rng gives."""
+    if all(0 <= w < 1 << 32 for w in words):
+        return np.random.default_rng(np.array(words, dtype=np.uint32))
+    return np.random.default_rng(list(words))
+
+
 class Mixture:
     """The opened, indexed datasets of a mixture config, and the sample function over them.
 
@@ -203,6 +213,7 @@ class Mixture:
         self._tables = {split: self._step_table(split) for split in ("train", "val")}
         self._turn_tables = self._turn_table()
         self._split_weights: dict[str, np.ndarray] = {}  # split_weights, once per split
+        self._split_cdfs: dict[str, np.ndarray] = {}  # their cumulative sums, as Generator.choice
 
     def with_sampling(self, **changes) -> Mixture:
         """This mixture (the same opened indexes) cutting samples with ``changes`` to its
@@ -303,7 +314,7 @@ class Mixture:
         ``sample_skips`` and replaced by a redraw from a derived generator (still deterministic).
         """
         for attempt in range(MAX_REDRAWS + 1):
-            rng = np.random.default_rng([seed, i, 0 if split == "train" else 1, attempt])
+            rng = sample_generator(seed, i, 0 if split == "train" else 1, attempt)
             try:
                 sample = self._draw(rng, split)
                 if noise is not None:
@@ -320,8 +331,7 @@ class Mixture:
         raise AssertionError("unreachable")
 
     def _draw(self, rng: np.random.Generator, split: str) -> dict[str, np.ndarray]:
-        weights = self.split_weights(split)
-        d = int(rng.choice(len(weights), p=weights))
+        d = self._draw_dataset(rng, split)
         table = self._tables[split][d]
         turns = self._turn_tables[d] if split == "train" else None
         if turns is None:
@@ -339,6 +349,16 @@ class Mixture:
         sample["dataset_id"] = np.int64(d)
         sample["domain_id"] = np.int64(DOMAINS.index(index.spec.domain))
         return sample
+
+    def _draw_dataset(self, rng: np.random.Generator, split: str) -> int:
+        """``rng.choice(len(w), p=w)`` for the split's weights w, the same draw and the same
+        number: what Generator.choice does (one ``random()`` against the normalized cumulative
+        sum), without its per-call checks of ``p``, a sixth of a cached sample's time."""
+        if split not in self._split_cdfs:
+            cdf = self.split_weights(split).cumsum()
+            cdf /= cdf[-1]
+            self._split_cdfs[split] = cdf
+        return int(self._split_cdfs[split].searchsorted(rng.random(), side="right"))
 
     def summary(self) -> list[dict]:
         """One row per dataset: name, domain, episodes, steps, sampling weight, skipped."""

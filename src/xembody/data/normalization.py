@@ -71,10 +71,11 @@ class ActionStats:
     def normalize(self, actions: np.ndarray) -> np.ndarray:
         """Raw unified actions [..., 7] -> normalized [..., 7] in [-1, 1] (float32)."""
         scale = np.asarray(self.scale, dtype=np.float64)
-        safe = np.where(scale > 0, scale, 1.0)
-        out = np.where(scale > 0, np.asarray(actions, dtype=np.float64) / safe, 0.0)
-        out[..., GRIPPER] = np.asarray(actions)[..., GRIPPER]
-        return np.clip(out, -1.0, 1.0).astype(np.float32)
+        actions = np.asarray(actions)
+        out = np.divide(actions, scale, out=np.zeros(actions.shape, dtype=np.float64),
+                        where=scale > 0)
+        out[..., GRIPPER] = actions[..., GRIPPER]
+        return np.clip(out, -1.0, 1.0, out=out).astype(np.float32)
 
     def denormalize(self, actions: np.ndarray) -> np.ndarray:
         """Normalized [..., 7] -> raw unified units of this dataset (constant dims come back 0)."""

@@ -211,17 +211,18 @@ def draw_sample(
               for g in rng.integers(goal_min, goal_max + 1, size=config.distance_pairs)]
              if config.distance_pairs else [])
     wanted = sorted(set(history + pairs + ([goal_index] if goal_entry is entry else [])))
-    images = dict(zip(wanted, index.frames_at(entry, camera, wanted, config.image_size)))
+    frames = index.frames_at(entry, camera, wanted, config.image_size)  # one read, each once
+    row = {i: k for k, i in enumerate(wanted)}
     if goal_entry is entry:
-        goal = images[goal_index]
+        goal = frames[row[goal_index]]
     else:
         goal = index.frames_at(goal_entry, camera, [goal_index], config.image_size)[0]
     extra = {}
     if config.distance_pairs:
-        extra = {"pair_goals": np.stack([images[i] for i in pairs]),
+        extra = {"pair_goals": frames[[row[i] for i in pairs]],
                  "pair_distance": np.array([i - t for i in pairs], dtype=np.float32)}
     return {
-        "obs": np.stack([images[i] for i in history]),
+        "obs": frames[[row[i] for i in history]],
         "goal": goal,
         "goal_mask": np.bool_(goal_mask),
         "actions": index.stats.normalize(raw),
