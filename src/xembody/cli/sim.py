@@ -108,6 +108,12 @@ def register(subparsers) -> None:
                         "at most 1 together) are looks: the robot stops, turns on the spot by "
                         "0.2-0.6 rad and back, so the data shows one place from several "
                         "headings a few steps apart (default 0; needs --excursions)")
+    p.add_argument("--corner-weight", type=_non_negative, default=0.0, metavar="W",
+                   help="GNM robots only: an excursion starts at a path point with probability "
+                        "proportional to 1 + W * bend / mean bend (bend: how far the path "
+                        "turns over the next second), as many per run as without it, so the "
+                        "data shows recoveries in the corners too (default 0: uniform; needs "
+                        "--excursions)")
     p.add_argument("--redraws", type=_non_negative, default=0.0, metavar="PER_SECOND",
                    help="GNM robots only: the lights and the camera jitter are drawn anew this "
                         "often (per second, e.g. 0.25), so a trajectory's frames differ the way "
@@ -226,7 +232,7 @@ def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
                         ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps),
-                        ("--looks", args.looks),
+                        ("--looks", args.looks), ("--corner-weight", args.corner_weight),
                         ("--expert-speed", args.expert_speed is not None)):
         if value:
             raise ValueError(f"{flag}: only the GNM robots record them, not {who}")
@@ -267,7 +273,7 @@ def _record_mobile(args):
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
                  "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
                  "sidestep_share": args.sidesteps, "expert_speed": args.expert_speed,
-                 "look_share": args.looks}
+                 "look_share": args.looks, "corner_weight": args.corner_weight}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,
                           workers=args.workers, seed_start=args.seed_start,
                           image_size=(size, size), randomize=not args.no_randomize,

@@ -39,7 +39,7 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
                  "--excursions", "1.0", "--sidesteps", "0.5", "--looks", "0.25"]) == 0
     info = json.loads((tmp_path / "drift" / "sim_jackal_trail" / "sim_info.json").read_text())
     assert info["excursion_rate"] == 1.0 and info["sidestep_share"] == 0.5
-    assert info["look_share"] == 0.25
+    assert info["look_share"] == 0.25 and info["corner_weight"] == 0.0
     assert info["expert_speed"] is None  # the robot's own
     steady, drift = (GnmReader(tmp_path / d / "sim_jackal_trail") for d in ("steady", "drift"))
     # the same seeds and routes, driven another way (a seed whose run failed is not written)
@@ -50,7 +50,8 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
     assert np.allclose(one[0], two[0]) and not np.allclose(one[:20], two[:20])
     for embodiment, task, words in (("widowx", "two_object_reach", "not arms"),
                                     ("car", "road", "not the car")):
-        for flag in ("--excursions", "--redraws", "--sidesteps", "--looks", "--expert-speed"):
+        for flag in ("--excursions", "--redraws", "--sidesteps", "--looks", "--expert-speed",
+                     "--corner-weight"):
             assert main(["sim", "record", "--embodiment", embodiment, "--task", task,
                          "--episodes", "1", "--out", str(tmp_path / "bad"), flag, "0.2"]) == 2
             err = capsys.readouterr().err
@@ -62,8 +63,17 @@ def test_cli_records_excursions_for_gnm_robots_only(tmp_path, capsys):
                  "--sidesteps", "0.5"]) == 2  # a share of no excursions
     assert "sidestep_share: a share of the excursions" in capsys.readouterr().err
     assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "bad"),
+                 "--corner-weight", "2"]) == 2
+    assert "corner_weight: says where excursions start; needs excursion_rate" in \
+        capsys.readouterr().err
+    assert main([*args, "--embodiment", "jackal", "--out", str(tmp_path / "bad"),
                  "--excursions", "0.2", "--sidesteps", "0.5", "--looks", "0.6"]) == 2
     assert "sidestep_share + look_share: must sum to at most 1" in capsys.readouterr().err
+    assert main([*args[:-4], "--episodes", "1", "--image-size", "16", "--embodiment", "jackal",
+                 "--out", str(tmp_path / "corners"), "--excursions", "0.2",
+                 "--corner-weight", "2", "--keep-failures"]) == 0
+    info = json.loads((tmp_path / "corners" / "sim_jackal_trail" / "sim_info.json").read_text())
+    assert info["corner_weight"] == 2.0
 
 
 def test_cli_records_redraws_the_same_drive_under_changing_looks(tmp_path):

@@ -158,3 +158,44 @@ def test_a_look_turns_on_the_spot_and_back_all_of_it_drift():
         rates = yaw_rate[a:b]
         assert abs(rates.sum()) < 1e-9
         assert 0.15 <= abs(rates[rates * rates[0] > 0].sum()) / env.control_rate_hz <= 0.7
+
+
+def test_corner_weight_starts_excursions_where_the_path_turns():
+    env = NavigationEnv("locobot", "indoor", render=False, terminate_on_success=False)
+    try:
+        env.reset(seed=0)
+        plain = env.make_expert()
+        # an L: 4 m east, then 4 m north, points 5 cm apart
+        leg = np.linspace(0.0, 4.0, 81)
+        path = np.concatenate([np.c_[leg, 0 * leg], np.c_[4 + 0 * leg[1:], leg[1:]]])
+        weights = type(plain)(env, path, np.random.default_rng(0), corner_weight=4.0,
+                              excursion_rate=0.2)._start_weight
+        straight = type(plain)(env, path[:81], np.random.default_rng(0), corner_weight=4.0,
+                               excursion_rate=0.2)._start_weight
+        assert plain._start_weight is None  # the default draws as before
+        assert np.allclose(straight, 1.0)
+        assert weights.mean() == pytest.approx(1.0)  # as many excursions per run
+        corner = 80
+        # the point a second of driving before the corner sees it; the start of the first
+        # leg and the end of the second do not
+        ahead = int(round(plain.speed / 0.05))
+        assert weights[corner - ahead // 2] > 2.0
+        assert weights[10] == pytest.approx(1 / 5) and weights[-10] == pytest.approx(1 / 5)
+        starts = {}
+        for w in (0.0, 4.0):
+            bends = []
+            for seed in range(6):
+                env.reset(seed=seed)
+                expert = env.make_expert(excursion_rate=0.3, corner_weight=w)
+                bend = expert._corner_weights(1.0)  # 1 + bend/mean over 2: > 1 where it bends more
+                while not expert.done and env.steps < env.max_steps:
+                    idle = expert._excursion[0] == 0
+                    env.step(expert.act())
+                    if idle and expert._excursion[0] > 0:
+                        bends.append(bend[expert.index] > 1.0)
+            starts[w] = np.mean(bends)
+        with pytest.raises(ValueError, match="corner_weight: must be >= 0"):
+            env.make_expert(excursion_rate=0.2, corner_weight=-1.0)
+    finally:
+        env.close()
+    assert starts[4.0] > starts[0.0] + 0.2, starts

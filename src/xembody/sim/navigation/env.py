@@ -287,16 +287,17 @@ class NavigationEnv(MujocoEnv):
 
     def make_expert(self, excursion_rate: float = 0.0, path_offset: float = 0.0,
                     sidestep_share: float = 0.0, nominal_speed: float | None = None,
-                    look_share: float = 0.0):
+                    look_share: float = 0.0, corner_weight: float = 0.0):
         """The scripted expert of this episode (plans were made at reset); ``excursion_rate``:
         its drifts off the path per second, for recovery data, ``sidestep_share`` of them
-        sidesteps and ``look_share`` looks (see :mod:`.expert`); ``path_offset``: metres to the left (negative: right)
+        sidesteps and ``look_share`` looks, ``corner_weight`` drawing more of them where the
+        path turns (see :mod:`.expert`); ``path_offset``: metres to the left (negative: right)
         of the planned path that it drives, where free (:func:`~.grid.offset_path`);
         ``nominal_speed``: m/s it cruises at instead of the robot's own (see :mod:`.expert`)."""
         path = occ.offset_path(self.path, self.costmap, path_offset) if path_offset else self.path
         return PathFollower(self, path, self.episode_rng(1), excursion_rate=excursion_rate,
                             sidestep_share=sidestep_share, nominal_speed=nominal_speed,
-                            look_share=look_share)
+                            look_share=look_share, corner_weight=corner_weight)
 
     def make_route_expert(self, noise: float = 0.3):
         """A steadier expert at the robot's nominal speed, for recording topological maps."""

@@ -77,6 +77,11 @@ class PathFollower:
             25-50% of the yaw-rate limit to 0.2-0.6 rad, then as long a turn back, all of it
             ``drifting`` (0, the default, draws nothing extra). With
             ``sidestep_share``, the two shares are of one draw and sum to at most 1.
+        corner_weight: w >= 0; an excursion starts at a path point with probability
+            proportional to ``1 + w * bend / mean bend`` (normalized so that a run holds as
+            many as without it), ``bend`` being how far the path turns over the next second
+            of driving: recovery data where the route turns, which uniform excursions leave
+            to the straights the route mostly is (0, the default: uniform; the same draws).
 
     ``act()`` returns the next raw action; ``command()`` the body velocity it asks for.
     """
@@ -85,9 +90,11 @@ class PathFollower:
                  speed: float | None = None, noise: float = 1.0,
                  stop_distance: float | None = None, excursion_rate: float = 0.0,
                  sidestep_share: float = 0.0, nominal_speed: float | None = None,
-                 look_share: float = 0.0):
+                 look_share: float = 0.0, corner_weight: float = 0.0):
         if excursion_rate < 0:
             raise ValueError(f"excursion_rate: must be >= 0 per second, got {excursion_rate}")
+        if not corner_weight >= 0:
+            raise ValueError(f"corner_weight: must be >= 0, got {corner_weight}")
         check_excursion_shares(sidestep_share, look_share)
         robot = env.robot
         self.env = env
@@ -111,6 +118,8 @@ class PathFollower:
         self.excursion_rate = excursion_rate
         self.sidestep_share = sidestep_share
         self.look_share = look_share
+        # per path point, the excursion rate's factor (None: 1 everywhere)
+        self._start_weight = self._corner_weights(corner_weight) if corner_weight else None
         # (control steps left, yaw rate rad/s, steps left when the yaw rate flips: -1 = never,
         # a look: on the spot)
         self._excursion = (0, 0.0, -1, False)
@@ -141,6 +150,23 @@ class PathFollower:
             ds = self.s[i + 1] - self.s[i]
             v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * brake * ds))
         return np.maximum(v, 0.05 * self.speed)
+
+    def _corner_weights(self, weight: float) -> np.ndarray:
+        """Per path point, ``(1 + weight * bend / mean bend) / (1 + weight)`` (mean 1 over the
+        points); ``bend``: the absolute change of the path's heading from the point to the one
+        a second of driving on. A straight path gives 1 everywhere."""
+        n = len(self.path)
+        if n < 2:
+            return np.ones(n)
+        step = np.diff(self.path, axis=0)
+        heading = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
+        heading = np.append(heading, heading[-1])  # the last point keeps its segment's
+        ahead = np.minimum(np.searchsorted(self.s, self.s + self.speed * 1.0), n - 1)
+        bend = np.abs(heading[ahead] - heading)
+        mean = float(bend.mean())
+        if mean <= 1e-9:
+            return np.ones(n)
+        return (1.0 + weight * bend / mean) / (1.0 + weight)
 
     def _closest(self, xy: np.ndarray) -> int:
         """Index of the path point nearest to ``xy`` in a window ahead of the last one (the
@@ -199,7 +225,8 @@ class PathFollower:
         # none starts within 3 s of the path's end, plus a sidestep's or a look's longest (4 s)
         reserve_s = 7.0 if self.sidestep_share or self.look_share else 3.0
         if (steps == 0 and path_left_m > reserve_s * self.speed
-                and self.rng.random() < self.excursion_rate * self.dt):
+                and self.rng.random() < self.excursion_rate * self.dt * (
+                    1.0 if self._start_weight is None else self._start_weight[self.index])):
             steps = max(1, int(round(self.rng.uniform(0.5, 1.5) / self.dt)))
             yaw_rate = float(self.rng.choice([-1.0, 1.0]) * self.rng.uniform(0.3, 0.6)
                              * self.robot.max_angular)

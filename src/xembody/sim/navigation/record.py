@@ -103,6 +103,7 @@ class NavRecordConfig:
     sidestep_share: float = 0.0  # the share of excursions that are sidesteps (see .expert)
     expert_speed: float | None = None  # m/s the expert cruises at; None: the robot's own
     look_share: float = 0.0  # the share of excursions that are looks (see .expert)
+    corner_weight: float = 0.0  # more of the excursions where the path turns (see .expert)
 
     def __post_init__(self):
         # here, not only in the expert and the env, so that a bad rate fails before any
@@ -116,9 +117,14 @@ class NavRecordConfig:
             raise ValueError(f"runs_per_route: must be an integer >= 1, got "
                              f"{self.runs_per_route!r}")
         check_excursion_shares(self.sidestep_share, self.look_share)
+        if not self.corner_weight >= 0:
+            raise ValueError(f"corner_weight: must be >= 0, got {self.corner_weight}")
         for name in ("sidestep_share", "look_share"):
             if getattr(self, name) and not self.excursion_rate:
                 raise ValueError(f"{name}: a share of the excursions; needs excursion_rate > 0")
+        if self.corner_weight and not self.excursion_rate:
+            raise ValueError("corner_weight: says where excursions start; needs "
+                             "excursion_rate > 0")
         if self.expert_speed is not None and not self.expert_speed > 0:
             raise ValueError(f"expert_speed: must be > 0 m/s, got {self.expert_speed}")
         if not self.route_spread >= 0:
@@ -138,7 +144,8 @@ class NavRecordConfig:
                                  path_offset=route_offset(seed, self.runs_per_route,
                                                           self.route_spread),
                                  sidestep_share=self.sidestep_share,
-                                 expert_speed=self.expert_speed, look_share=self.look_share)
+                                 expert_speed=self.expert_speed, look_share=self.look_share,
+                                 corner_weight=self.corner_weight)
 
 
 ROUTE_START_NOISE = (0.15, 0.1)  # m, rad: a later run's start off the route's (as map_env's)
@@ -188,9 +195,10 @@ def _group_route(env, first: int) -> tuple[np.ndarray, np.ndarray]:
 def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
                       options: dict | None = None, path_offset: float = 0.0,
                       sidestep_share: float = 0.0, expert_speed: float | None = None,
-                      look_share: float = 0.0) -> dict:
+                      look_share: float = 0.0, corner_weight: float = 0.0) -> dict:
     """Run the expert of episode ``seed`` (with ``excursion_rate`` excursions per second,
-    ``sidestep_share`` of them sidesteps and ``look_share`` looks, see :mod:`.expert`; ``options`` as
+    ``sidestep_share`` of them sidesteps and ``look_share`` looks, more of them in bends by
+    ``corner_weight``, see :mod:`.expert`; ``options`` as
     :meth:`~.env.NavigationEnv.reset`'s; ``path_offset`` m beside the planned path, see
     :meth:`~.env.NavigationEnv.make_expert`; ``expert_speed`` m/s its cruising speed instead
     of the robot's own); its 4 Hz frames and true poses.
@@ -203,7 +211,7 @@ def record_trajectory(env, seed: int, *, excursion_rate: float = 0.0,
     obs, info = env.reset(seed=seed, options=options)
     expert = env.make_expert(excursion_rate=excursion_rate, path_offset=path_offset,
                              sidestep_share=sidestep_share, nominal_speed=expert_speed,
-                             look_share=look_share)
+                             look_share=look_share, corner_weight=corner_weight)
     images, poses, speeds, drift = [obs["image"]], [info["pose"]], [0.0], []
     while not expert.done and env.steps < env.max_steps:
         obs, _, _, _, info = env.step(expert.act())
@@ -237,6 +245,7 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
             "sidestep_share": config.sidestep_share, "look_share": config.look_share,
+            "corner_weight": config.corner_weight,
             "expert_speed": config.expert_speed,
             "seed_start": seed_start,
             "keep_failures": keep_failures,
@@ -278,11 +287,13 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
                        sidestep_share: float = 0.0, expert_speed: float | None = None,
-                       look_share: float = 0.0, keep_failures: bool = False, overwrite: bool = False,
+                       look_share: float = 0.0, corner_weight: float = 0.0,
+                       keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
-    data, ``sidestep_share`` of them sidesteps and ``look_share`` looks, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
+    data, ``sidestep_share`` of them sidesteps and ``look_share`` looks, ``corner_weight``
+    drawing more of them where the path turns, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
     layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
     later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
@@ -299,7 +310,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
                              redraw_rate, runs_per_route, route_spread, sidestep_share,
-                             expert_speed, look_share)
+                             expert_speed, look_share, corner_weight)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
