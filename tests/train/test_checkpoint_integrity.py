@@ -100,3 +100,23 @@ def test_predict_never_returns_a_non_finite_action(checkpoint):
     obs[..., 0] = 200
     with pytest.raises(NonFiniteOutputError, match="non-finite distance"):
         policy.predict(obs, obs[:, -1], dataset="go_stanford")
+
+
+def test_a_disk_too_small_for_the_next_checkpoint_is_named_before_writing(checkpoint, monkeypatch):
+    root = checkpoint.parent
+    state = {"w": torch.zeros(1024, 1024)}  # 4 MiB, twice (weights and EMA), plus the optimizer's
+    usage = ckpt.shutil.disk_usage(root)
+    monkeypatch.setattr(ckpt.shutil, "disk_usage",
+                        lambda path: usage._replace(free=20 * 2**20))  # 20 MiB free
+    before = sorted(p.name for p in root.iterdir())
+    with pytest.raises(ckpt.CheckpointError, match=r"20 MiB free on its disk, a checkpoint "
+                                                   r"needs about 28 MiB"):
+        ckpt.save_checkpoint(root, 5, config={}, model_state=state, ema_state=state,
+                             normalization={}, train_state={"optim": {"exp_avg": [state["w"]]}})
+    assert sorted(p.name for p in root.iterdir()) == before  # nothing half-written
+    assert (root / "last").resolve() == checkpoint  # the last complete one stays
+    # with room, the same checkpoint is written
+    monkeypatch.setattr(ckpt.shutil, "disk_usage", lambda path: usage._replace(free=2**30))
+    written = ckpt.save_checkpoint(root, 5, config={}, model_state=state, ema_state=state,
+                                   normalization={}, train_state={"step": 5})
+    assert (root / "last").resolve() == written

@@ -80,6 +80,7 @@ def save_checkpoint(
     from safetensors.torch import save_file
 
     final = step_dir(root, step)
+    _check_free_space(root, (model_state, ema_state, train_state))
     with atomic_dir(final) as tmp:
         meta = {"format_version": str(FORMAT_VERSION), "step": str(step)}
         for file, state in ((MODEL_FILE, model_state), (EMA_FILE, ema_state)):
@@ -95,6 +96,34 @@ def save_checkpoint(
         if old != final:
             shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+# beyond the tensors: JSON files, safetensors headers, pickle framing
+FREE_SPACE_MARGIN = 16 * 2**20
+
+
+def _tensor_bytes(value: Any) -> int:
+    """Bytes of every tensor in a nest of dicts, lists and tuples."""
+    if isinstance(value, torch.Tensor):
+        return value.nelement() * value.element_size()
+    if isinstance(value, dict):
+        return sum(_tensor_bytes(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return sum(_tensor_bytes(v) for v in value)
+    return 0
+
+
+def _check_free_space(root: Path, states: tuple) -> None:
+    """CheckpointError naming ``root`` when its disk cannot hold one more checkpoint of
+    ``states`` (the old ones are pruned only after the new one is complete). Without it a
+    full disk surfaces as torch.save's "unexpected pos" from deep in its zip writer."""
+    root.mkdir(parents=True, exist_ok=True)
+    needed = _tensor_bytes(states) + FREE_SPACE_MARGIN
+    free = shutil.disk_usage(root).free
+    if free < needed:
+        raise CheckpointError(f"{root}: {free / 2**20:.0f} MiB free on its disk, a checkpoint "
+                              f"needs about {needed / 2**20:.0f} MiB; free space there or set "
+                              "out_dir to another disk (the last complete checkpoint is kept)")
 
 
 def resolve(path: str | Path) -> Path:
