@@ -1,7 +1,8 @@
 # Discretized vs diffusion head: the paper's action-head ablation. The diffusion head (a
 # conditional 1-D U-Net, DDPM, docs/model.md) against the RT-1-style discrete head (256 bins
 # per action entry, cross-entropy; `model.head: discrete`), on the same mixture and steps.
-# Not run yet. At budget 1: 2 arms x 4,000 cpu-small steps, 5 tasks x 20 episodes each.
+# At budget 1: 2 arms x 4,000 cpu-small steps, 5 tasks x 50 episodes each (the seeds of
+# nav_helps_manip).
 title: "Discretized vs diffusion action head"
 reproduces: "the paper's action-head ablation (WidowX success with the diffusion head against a discretized head)"
 limitations:
@@ -13,7 +14,7 @@ datasets:
   - {embodiment: widowx, task: toy_kitchen, episodes: 1000}
   - {embodiment: widowx, task: shelf, episodes: 1000}
   - {embodiment: widowx, task: pick_place, episodes: 500}
-  - {embodiment: locobot, task: indoor, episodes: 400, excursion_rate: 0.2}
+  - {embodiment: locobot, task: indoor, episodes: 400, runs_per_route: 4, excursion_rate: 0.2}
   - {embodiment: jackal, task: sidewalk, episodes: 200, excursion_rate: 0.2}
 train:
   preset: cpu-small
@@ -37,5 +38,5 @@ arms:
     train: {model: {head: discrete, noise_draws: 1}}
 eval:
   suite: manipulation
-  episodes: 20
+  episodes: 50
   videos: 2

@@ -3,7 +3,8 @@
 # token, docs/model.md), on Novel Cluttered Grasp, where the goal image is what tells the arm
 # which of the unseen objects to pick. Both arms train on the WidowX's tasks with GNM
 # navigation, at the 50/50 rule.
-# Not run yet. At budget 1: 2 arms x 4,000 cpu-small steps, 20 novel-object grasps each.
+# At budget 1: 2 arms x 4,000 cpu-small steps, 50 novel-object grasps each; the GC arm is
+# action_head's diffusion arm (the same fingerprint: trained once, linked in).
 title: "Is goal conditioning important?"
 reproduces: "the paper's goal-conditioning ablation (Novel Cluttered Grasp success, goal-conditioned against unconditioned)"
 limitations:
@@ -41,5 +42,5 @@ arms:
 eval:
   suite: manipulation
   tasks: [widowx/novel_cluttered_grasp]
-  episodes: 20
+  episodes: 50
   videos: 2

@@ -2,7 +2,8 @@
 # drawn per sample among the usable views, `data.sampling.views: all`) help a policy that acts
 # from the wrist camera? The paper's egocentric setup trains on the wrist view only
 # (`views: wrist_only`). The WidowX records both views; evaluation always sees the wrist.
-# Not run yet. At budget 1: 2 arms x 4,000 cpu-small steps, 5 tasks x 20 episodes each.
+# At budget 1: 2 arms x 4,000 cpu-small steps, 5 tasks x 50 episodes each; the wrist-only arm
+# is action_head's diffusion arm (the same fingerprint: trained once, linked in).
 title: "Third-person co-training: wrist and third-person views against wrist only"
 reproduces: "the paper's third-person co-training ablation (WidowX success from the wrist camera, trained on wrist + third-person views against wrist only)"
 limitations:
@@ -14,7 +15,7 @@ datasets:
   - {embodiment: widowx, task: toy_kitchen, episodes: 1000}
   - {embodiment: widowx, task: shelf, episodes: 1000}
   - {embodiment: widowx, task: pick_place, episodes: 500}
-  - {embodiment: locobot, task: indoor, episodes: 400, excursion_rate: 0.2}
+  - {embodiment: locobot, task: indoor, episodes: 400, runs_per_route: 4, excursion_rate: 0.2}
   - {embodiment: jackal, task: sidewalk, episodes: 200, excursion_rate: 0.2}
 train:
   preset: cpu-small
@@ -37,6 +38,6 @@ arms:
     train: {data: {sampling: {views: all}}}
 eval:
   suite: manipulation
-  episodes: 20
+  episodes: 50
   videos: 2
   agent: {camera: wrist}

@@ -89,6 +89,41 @@ def test_a_second_run_trains_no_arm(finished, tmp_path, capsys):
     assert "arm 2/2 'Reach + LoCoBot': done" in capsys.readouterr().out
 
 
+def test_an_arm_another_study_trained_is_linked_in_not_trained_again(finished, tmp_path):
+    smoke, data, _ = finished
+    config = yaml.safe_load(SMOKE.read_text())
+    # the same recordings and training as smoke's Reach-only, under another name and evaluation
+    config["arms"] = [{**config["arms"][0], "name": "Alone", "note": "reach, nothing else"}]
+    config["eval"]["episodes"] = 1
+    (tmp_path / "other.yaml").write_text(yaml.safe_dump(config))
+    before = state(smoke)
+    recordings = sorted(data.glob("*/recording.json"))
+    out = smoke.parent / "other"  # beside smoke, as runs/studies/NAME are
+    run_study(load_study(tmp_path / "other.yaml"), out, data_dir=data)
+    lines = log_lines(out)
+    assert any("'Alone': trained to step 20 under the same fingerprint in study "
+               "smoke/reach_only: its run linked in, not trained again" in x for x in lines)
+    assert not any("training 20 steps" in x for x in lines)
+    assert sorted(data.glob("*/recording.json")) == recordings  # nothing recorded
+    theirs = (smoke / "arms/reach_only/run/checkpoints/last/ema.safetensors").resolve()
+    ours = (out / "arms/alone/run/checkpoints/last/ema.safetensors").resolve()
+    assert ours != theirs and ours.read_bytes() == theirs.read_bytes()
+    session = json.loads((out / "arms/alone/arm.json").read_text())["sessions"][-1]
+    source = json.loads((smoke / "arms/reach_only/arm.json").read_text())["sessions"][-1]
+    assert session["reused_from"] == "smoke/reach_only"
+    assert session["seconds"] == source["seconds"] and session["metrics"] == source["metrics"]
+    results = json.loads((out / "results.json").read_text())
+    cell = results["arms"][0]["tasks"]["widowx/two_object_reach"]
+    assert cell["episodes"] == 1  # evaluated here, by this study's evaluation
+    assert results["arms"][0]["trained_in"] == "smoke/reach_only"
+    assert "(study smoke/reach_only)" in (out / "results.md").read_text()
+    assert state(smoke) == before  # the other study's arm untouched
+    # a second run of this study finds its arm done
+    run_study(load_study(tmp_path / "other.yaml"), out, data_dir=data)
+    assert "'Alone': done" in log_lines(out)[-2]
+    shutil.rmtree(out)  # the module's other tests see smoke alone beside it
+
+
 def test_an_arm_killed_before_its_done_file_alone_runs_again(finished, tmp_path):
     out = copy_of(finished, tmp_path)
     (out / "arms/reach_locobot/done.json").unlink()

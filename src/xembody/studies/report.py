@@ -55,7 +55,9 @@ def write_report(results: dict, out: Path) -> dict[str, str]:
         lines += ["## Training", "", "| arm | recordings (weight) | preset | steps x batch | "
                   "training min | evaluation min | finished |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {a['arm']} | {_weights(a)} | {a['preset']} | {a['steps']} x "
-                  f"{a['batch_size']} | {a['train_minutes']:.1f} | {a['eval_minutes']:.1f} | "
+                  f"{a['batch_size']} | {a['train_minutes']:.1f}"
+                  + (f" (study {a['trained_in']})" if a.get("trained_in") else "")
+                  + f" | {a['eval_minutes']:.1f} | "
                   f"{a['finished']} |" for a in arms]
         lines.append("")
     probed = [a for a in arms if a.get("embedding")]

@@ -8,13 +8,16 @@ Per arm, in the study's order: skipped when ``done.json`` holds its fingerprint 
 evaluation's); evaluated again when only the evaluation changed; trained on (``--resume``
 machinery of :func:`~xembody.train.loop.train`) from the last checkpoint when a run with its
 fingerprint stopped part way; refused, before anything runs, when it was trained under another
-config, unless ``retrain_changed`` (the old arm goes to ``retired/``).
+config, unless ``retrain_changed`` (the old arm goes to ``retired/``). An arm to train that
+another study beside this one (the same parent folder, e.g. ``runs/studies``) has trained to
+the same fingerprint is not trained again: that run is linked in and evaluated here.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -27,7 +30,7 @@ import torch
 import yaml
 
 from xembody import __version__
-from xembody.atomic import atomic_path, write_json_atomic
+from xembody.atomic import atomic_dir, atomic_path, write_json_atomic
 from xembody.config import ConfigError, to_dict
 from xembody.data.mixture import Mixture, MixtureConfig
 from xembody.eval.embedding import embedding_analysis, probe_sampling
@@ -101,6 +104,7 @@ class ArmState:
     status: str = "train"
     changes: list[str] = field(default_factory=list)
     done: dict | None = None
+    trained_in: Path | None = None  # to train, but trained beside: that arm's folder
 
 
 def _changes(old: dict, new: dict) -> list[str]:
@@ -113,6 +117,39 @@ def _last_step(run: Path) -> int | None:
     if not last.exists():
         return None
     return int(ckpt.read_config(ckpt.resolve(last)).get("step", 0))
+
+
+def trained_elsewhere(out: Path, fingerprint: str, steps: int) -> Path | None:
+    """The arm folder of another study beside ``out`` (a sibling run folder) whose arm was
+    trained to ``steps`` under ``fingerprint`` (the same recordings' specs, mixture, training
+    and model config, budget and code version: the same weights), None when there is none."""
+    for arm_file in sorted(out.parent.glob(f"*/arms/*/{ARM_FILE}")):
+        folder = arm_file.parent
+        if folder.parent.parent.resolve() == out.resolve():
+            continue
+        try:
+            saved = read_json(arm_file)
+            if saved and saved.get("fingerprint") == fingerprint and \
+                    _last_step(folder / "run") == steps:
+                return folder
+        except (ConfigError, ckpt.CheckpointError):
+            continue  # an unreadable arm elsewhere is that study's to report
+    return None
+
+
+def _link_tree(source: Path, target: Path) -> None:
+    """``target``: a copy of the folder ``source`` whose files are hard links where the disk
+    allows (a run's files are only ever written whole and deleted, never changed), written
+    atomically."""
+    def link_or_copy(src: str, dst: str) -> None:
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+    with atomic_dir(target) as tmp:
+        shutil.copytree(source, tmp, symlinks=True, copy_function=link_or_copy,
+                        dirs_exist_ok=True)
 
 
 def plan(study: StudyConfig, out: Path) -> list[ArmState]:
@@ -134,6 +171,8 @@ def plan(study: StudyConfig, out: Path) -> list[ArmState]:
                 "the code's fingerprint of it (the same settings)"]
         elif same and _last_step(s.folder / "run") == material["train"]["steps"]:
             s.status = "evaluate"
+        if s.status == "train" and not (s.folder / "run").exists():
+            s.trained_in = trained_elsewhere(out, s.fingerprint, material["train"]["steps"])
         states.append(s)
     return states
 
@@ -226,7 +265,8 @@ def _record_needed(study: StudyConfig, todo: list[ArmState], data_dir: Path, wor
                    log: StudyLog, progress: bool) -> dict[str, Path]:
     """Record (or find in the cache) what the arms still to run need: the recordings of those
     to train, the probe's for any to evaluate."""
-    names = [n for s in todo if s.status == "train" for n in s.arm.datasets]
+    names = [n for s in todo if s.status == "train" and s.trained_in is None
+             for n in s.arm.datasets]
     if study.embedding is not None and todo:
         names += study.embedding.datasets
     recordings = study.recordings
@@ -250,7 +290,9 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
                  "created": now(), "sessions": []}
         write_json_atomic(folder / ARM_FILE, saved)
     steps = s.material["train"]["steps"]
-    if s.status == "train":
+    if s.status == "train" and s.trained_in is not None:
+        _reuse_run(s, saved, steps, stage)
+    elif s.status == "train":
         config_path = _write_configs(study, s.arm, folder, paths, threads)
         config = TrainConfig.from_file(config_path)
         reached = _last_step(run)
@@ -296,6 +338,7 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
             "checkpoint": str(checkpoint.relative_to(out.resolve()))
             if checkpoint.is_relative_to(out.resolve()) else str(checkpoint),
             "steps": steps, "train_minutes": round(sum(x["seconds"] for x in sessions) / 60, 2),
+            "trained_in": next((x["reused_from"] for x in sessions if "reused_from" in x), None),
             "eval_minutes": round(eval_seconds / 60, 2),
             "train_metrics": sessions[-1]["metrics"] if sessions else {},
             "tasks": finite(_relative_files(result["tasks"], out)),
@@ -304,6 +347,25 @@ def _run_arm(study: StudyConfig, s: ArmState, total: int, out: Path, paths: dict
     rates = ", ".join(f"{k} {100 * t['success_rate']:.0f}%" for k, t in done["tasks"].items())
     stage(f"done: {rates}")
     return done
+
+
+def _reuse_run(s: ArmState, saved: dict, steps: int, stage) -> None:
+    """Link the run (and its configs) of the arm trained beside under ``s``'s fingerprint into
+    ``s.folder``; its training session goes into ``saved`` (arm.json) as ``reused_from``."""
+    source = s.trained_in
+    assert source is not None
+    _link_tree(source / "run", s.folder / "run")
+    if (source / "configs").is_dir():
+        _link_tree(source / "configs", s.folder / "configs")
+    sessions = (read_json(source / ARM_FILE) or {}).get("sessions", [])
+    where = f"{source.parent.parent.name}/{source.name}"
+    saved["sessions"].append({
+        "from_step": 0, "to_step": steps, "reused_from": where,
+        "seconds": round(sum(x["seconds"] for x in sessions), 1), "finished": now(),
+        "metrics": sessions[-1]["metrics"] if sessions else {}})
+    write_json_atomic(s.folder / ARM_FILE, saved)
+    stage(f"trained to step {steps} under the same fingerprint in study {where}: its run "
+          "linked in, not trained again")
 
 
 def _write_configs(study: StudyConfig, arm: Arm, folder: Path, paths: dict[str, Path],
@@ -376,7 +438,8 @@ def write_results(study: StudyConfig, out: Path, states: list[ArmState]) -> dict
                      "batch_size": s.material["train"]["batch_size"],
                      **{k: d[k] for k in ("steps", "train_minutes", "eval_minutes", "finished",
                                           "checkpoint", "fingerprint", "train_metrics", "tasks",
-                                          "embedding")}})
+                                          "embedding")},
+                     "trained_in": d.get("trained_in")})
     first = study.eval.seed_start
     results = {"study_format": STUDY_FORMAT, "study": study.name, "title": study.title,
                "reproduces": study.reproduces, "budget": study.budget, "xembody": __version__,
