@@ -10,8 +10,13 @@ import torch
 from xembody.config import ConfigError, from_dict
 from xembody.data.formats.gnm import write_gnm_dataset
 from xembody.data.loader import make_loader
-from xembody.data.mixture import (Mixture, MixtureConfig, NoiseDraws, mixture_weights,
-                                  sample_generator)
+from xembody.data.mixture import (
+    Mixture,
+    MixtureConfig,
+    NoiseDraws,
+    mixture_weights,
+    sample_generator,
+)
 from xembody.data.registry import get_spec
 from xembody.data.sampling import SamplingConfig
 
