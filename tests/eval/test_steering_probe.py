@@ -31,7 +31,8 @@ def test_gains_are_the_least_squares_fit():
 class StraightOnPolicy:
     """A stand-in for a Policy whose waypoints go straight ahead whatever it sees."""
 
-    def __init__(self, navigation=True):
+    def __init__(self, navigation=True, goal_drift=0.0):
+        self.goal_drift = goal_drift  # m its last waypoint moves left when it sees the goal
         spec = SimpleNamespace(is_navigation=navigation, name="sim_locobot")
         self.datasets = {"sim_locobot": SimpleNamespace(spec=spec)}
         self.config = SimpleNamespace(image_size=32, num_frames=2)
@@ -41,11 +42,12 @@ class StraightOnPolicy:
     def dataset(self, name):
         return self.datasets[name]
 
-    def predict(self, obs_history, goal, *, dataset, num_samples, seed=None):
+    def predict(self, obs_history, goal, *, dataset, num_samples, seed=None, goal_mask=None):
         assert obs_history.shape == (1, 2, 32, 32, 3) and goal.shape == (1, 32, 32, 3)
         self.calls += 1
         steps = 0.087 * np.arange(1, 9)
-        chunk = np.stack([steps, np.zeros(8)], axis=1)
+        shown = goal_mask is None or not goal_mask[0]
+        chunk = np.stack([steps, np.linspace(0, self.goal_drift if shown else 0.0, 8)], axis=1)
         # its distance: the mean grey-level difference of the view and the goal image
         difference = np.abs(obs_history[:, -1].astype(float) - goal.astype(float)).mean()
         return SimpleNamespace(waypoints=np.tile(chunk, (1, num_samples, 1, 1)) if num_samples
@@ -57,7 +59,8 @@ def test_a_head_that_drives_straight_on_recovers_nothing_and_the_oracle_steers_b
     config = SteeringProbeConfig(scene="calibration", place_stride=12, yaw_offsets=(-0.3, 0.3),
                                  lateral_offsets=(-0.2, 0.2), samples=2)
     result = probe_steering(policy, config, progress=False)
-    assert result["poses"] > 0 and policy.calls == 2 * result["poses"]  # waypoints, distance
+    # waypoints with the goal shown and hidden, the distance
+    assert result["poses"] > 0 and policy.calls == 3 * result["poses"]
     assert result["poses"] + result["skipped_in_walls"] == 4 * len(
         {r["node"] for r in result["rows"]})
     assert result["policy"]["yaw_gain"] == pytest.approx(0.0, abs=1e-12)
@@ -66,6 +69,28 @@ def test_a_head_that_drives_straight_on_recovers_nothing_and_the_oracle_steers_b
     assert result["oracle"]["yaw_gain"] < -0.2 and result["oracle"]["lateral_gain"] < -0.5
     text = format_steering(result)
     assert re.search(r"recovery \(policy's yaw gain / oracle's\): -?0\.00 ", text)
+    assert "per node" not in text
+
+
+def test_the_goal_hidden_fit_and_the_fits_per_node():
+    """A head that drifts 0.1 m left when it sees the goal: the bias of its fit with the goal
+    shown, none with it hidden; per node the same, and the oracle's per-node gains steer back."""
+    config = SteeringProbeConfig(scene="calibration", place_stride=12, yaw_offsets=(-0.3, 0.3),
+                                 lateral_offsets=(-0.2, 0.2), samples=1)
+    result = probe_steering(StraightOnPolicy(goal_drift=0.1), config, progress=False)
+    assert result["policy"]["bias"] == pytest.approx(0.1)
+    assert result["policy_goal_hidden"]["bias"] == pytest.approx(0.0, abs=1e-12)
+    assert all(r["policy_y"] == pytest.approx(0.1) and r["policy_y_goal_hidden"] == 0.0
+               for r in result["rows"])
+    nodes = result["by_node"]
+    assert [n["node"] for n in nodes] == sorted({r["node"] for r in result["rows"]})
+    assert sum(n["poses"] for n in nodes) == result["poses"]
+    full = [n for n in nodes if n["poses"] == 4]
+    assert full and all(n["policy"]["bias"] == pytest.approx(0.1) for n in full)
+    assert all(n["oracle"]["yaw_gain"] < 0 for n in full)
+    text = format_steering(result, nodes=True)
+    assert re.search(r"goal hidden\s+\+0\.000\s+\+0\.000\s+\+0\.000", text)
+    assert f"{full[0]['node']:>6}{4:>6}" in text and "per node" in text
 
 
 def test_probe_refuses_bad_input():

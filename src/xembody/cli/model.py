@@ -81,6 +81,9 @@ def register(subparsers) -> None:
     steer.add_argument("--goal-ahead", type=int, default=4,
                        help="the goal is the map node this many nodes on (default 4: the "
                             "navigator's next followed node at 1 s spacing)")
+    steer.add_argument("--by-node", action="store_true",
+                       help="also print the gains per probed node (always in --out's JSON): "
+                            "where along the route the head steers back")
     steer.set_defaults(func=_probe_steering)
 
     fit = sub.add_parser(
@@ -303,4 +306,5 @@ def _probe_steering(args) -> int:
                                  layouts=args.layouts, layout_seed_start=args.layout_seed_start,
                                  place_stride=args.place_stride, goal_ahead=args.goal_ahead,
                                  dataset=args.dataset)
-    return _run_probe(args, config, probe_steering, format_steering)
+    return _run_probe(args, config, probe_steering,
+                      lambda result: format_steering(result, nodes=args.by_node))

@@ -16,7 +16,9 @@ probe measures that recovery directly, without the navigator:
    ``y = yaw_gain * yaw + lateral_gain * lateral + bias``, for the policy and for the oracle.
    A robot turned left (yaw > 0) must steer right (y < 0), so both gains are negative for a head
    that recovers; ``recovery`` is the policy's gain over the oracle's (1 = steers back as the
-   route asks, 0 = drives straight on whatever it sees).
+   route asks, 0 = drives straight on whatever it sees). The same fit with the goal hidden
+   (``goal_mask``) says how much of that steering comes from the goal image rather than the
+   view alone, and the fits per node (``by_node``) where along the route it steers back.
 5. From the same poses, the distance head's reading to the map node the robot was placed at
    (``here``): 0 is the truth for every offset. Its median per offset says how far off the
    route the head still recognises the place, which is what keeps a map navigator localized
@@ -150,6 +152,10 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
                             out = policy.predict(history[None], goal[None], dataset=dataset,
                                                  num_samples=config.samples, seed=node)
                             mine = np.asarray(out.waypoints[0]).mean(axis=0)
+                            blind = policy.predict(history[None], goal[None], dataset=dataset,
+                                                   num_samples=config.samples, seed=node,
+                                                   goal_mask=np.array([True]))
+                            blind = np.asarray(blind.waypoints[0]).mean(axis=0)
                             truth = oracle.predict(history[None], goal[None], dataset="oracle",
                                                    num_samples=1).waypoints[0, 0]
                             here = policy.predict(history[None], topomap.images[node][None],
@@ -157,6 +163,7 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
                             rows.append({"layout_seed": layout, "node": int(node),
                                          "yaw": float(yaw), "lateral": float(lateral),
                                          "policy_y": float(mine[-1, 1]),
+                                         "policy_y_goal_hidden": float(blind[-1, 1]),
                                          "oracle_y": float(truth[-1, 1]),
                                          "here_distance": float(np.asarray(here).reshape(-1)[0])})
                     if bar is not None:
@@ -168,16 +175,36 @@ def probe_steering(policy, config: SteeringProbeConfig, *, progress: bool = True
     if not rows:
         raise ConfigError(f"{config.scene}: the route has no node to probe at place_stride "
                           f"{config.place_stride}; lower it")
-    column = {key: np.array([r[key] for r in rows]) for key in rows[0] if key != "layout_seed"}
-    mine = steering_gains(column["yaw"], column["lateral"], column["policy_y"])
-    truth = steering_gains(column["yaw"], column["lateral"], column["oracle_y"])
+    mine, blind, truth = _fits(rows)
     return {"checkpoint": str(getattr(policy, "checkpoint", "")), "dataset": dataset,
             "scene": config.scene, "embodiment": config.embodiment, "image_size": size[0],
             "goal_ahead": config.goal_ahead, "poses": len(rows),
-            "skipped_in_walls": skipped, "policy": mine,
+            "skipped_in_walls": skipped, "policy": mine, "policy_goal_hidden": blind,
             "oracle": truth, "recovery": mine["yaw_gain"] / truth["yaw_gain"]
             if truth["yaw_gain"] else float("nan"),
-            "here_by_offset": here_by_offset(rows), "rows": rows}
+            "here_by_offset": here_by_offset(rows), "by_node": by_node(rows), "rows": rows}
+
+
+def _fits(rows: list[dict]) -> tuple[dict, dict, dict]:
+    """:func:`steering_gains` of the policy, the policy with the goal hidden and the oracle."""
+    column = {key: np.array([r[key] for r in rows]) for key in
+              ("yaw", "lateral", "policy_y", "policy_y_goal_hidden", "oracle_y")}
+    return tuple(steering_gains(column["yaw"], column["lateral"], column[key])
+                 for key in ("policy_y", "policy_y_goal_hidden", "oracle_y"))
+
+
+def by_node(rows: list[dict]) -> list[dict]:
+    """The fits of :func:`_fits` per (layout, node), in route order: ``[{"layout_seed",
+    "node", "poses", "policy", "policy_goal_hidden", "oracle"}]``."""
+    groups: dict[tuple[int, int], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["layout_seed"], r["node"]), []).append(r)
+    out = []
+    for (layout, node), group in sorted(groups.items()):
+        mine, blind, truth = _fits(group)
+        out.append({"layout_seed": layout, "node": node, "poses": len(group), "policy": mine,
+                    "policy_goal_hidden": blind, "oracle": truth})
+    return out
 
 
 def here_by_offset(rows: list[dict]) -> list[dict]:
@@ -190,17 +217,19 @@ def here_by_offset(rows: list[dict]) -> list[dict]:
             for (yaw, lateral), v in sorted(groups.items())]
 
 
-def format_steering(result: dict) -> str:
-    """The probe's table: the fitted gains of the policy next to the oracle's."""
+def format_steering(result: dict, nodes: bool = False) -> str:
+    """The probe's table: the fitted gains of the policy (goal shown and hidden) next to the
+    oracle's; with ``nodes`` also those gains per probed node."""
     def gain(g):
         return "-" if g is None else f"{g:+.3f}"
 
     lines = [f"steering probe: {result['embodiment']} in {result['scene']}, {result['poses']} "
              f"poses, goal {result['goal_ahead']} nodes ahead, {result['image_size']} px",
-             f"{'':<8}{'y per rad of yaw':>18}{'y per m aside':>16}{'bias (m)':>10}"]
-    for who in ("policy", "oracle"):
+             f"{'':<12}{'y per rad of yaw':>14}{'y per m aside':>16}{'bias (m)':>10}"]
+    for who, label in (("policy", "policy"), ("policy_goal_hidden", "goal hidden"),
+                       ("oracle", "oracle")):
         g = result[who]
-        lines.append(f"{who:<8}{gain(g['yaw_gain']):>18}{gain(g['lateral_gain']):>16}"
+        lines.append(f"{label:<12}{gain(g['yaw_gain']):>14}{gain(g['lateral_gain']):>16}"
                      f"{g['bias']:>+10.3f}")
     lines.append(f"recovery (policy's yaw gain / oracle's): {result['recovery']:.2f} "
                  "(1 = steers back as the route asks, 0 = straight on)")
@@ -216,4 +245,13 @@ def format_steering(result: dict) -> str:
             lines.append(f"{lateral:>+10.2f} m   " + "".join(
                 f"{cells[(y, lateral)]:>9.1f}" if (y, lateral) in cells else f"{'-':>9}"
                 for y in yaws))
+    if nodes:
+        lines.append("per node: yaw gain / lateral gain of the policy, with the goal hidden, "
+                     "of the oracle")
+        lines.append(f"{'layout':>6}{'node':>6}{'poses':>6}{'policy':>16}{'goal hidden':>16}"
+                     f"{'oracle':>16}")
+        for n in result["by_node"]:
+            lines.append(f"{n['layout_seed']:>6}{n['node']:>6}{n['poses']:>6}" + "".join(
+                f"{gain(n[w]['yaw_gain']) + ' / ' + gain(n[w]['lateral_gain']):>16}"
+                for w in ("policy", "policy_goal_hidden", "oracle")))
     return "\n".join(lines)
