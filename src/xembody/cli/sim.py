@@ -125,6 +125,12 @@ def register(subparsers) -> None:
                         "different runs show the same places, as a map and a later run do "
                         "(for sampling.navigation_place_goal_prob; default 1: a layout per "
                         "trajectory)")
+    p.add_argument("--routes-per-layout", type=_positive, default=1, metavar="K",
+                   help="GNM robots only: groups of K consecutive seeds share the layout of the "
+                        "group's first seed, each run with a route of its own, so one "
+                        "building's corridors are driven between other places and in other "
+                        "directions and the same view leads on to more than one label (the "
+                        "goal image says which); not with --runs-per-route (default 1)")
     p.add_argument("--route-spread", type=_non_negative, default=0.0, metavar="METRES",
                    help="GNM robots, with --runs-per-route: each later run of a route drives "
                         "up to this far beside it (drawn per run, narrowed where the free "
@@ -231,6 +237,7 @@ def cmd_record(args) -> int:
 def _refuse_gnm_only_flags(args, who: str) -> None:
     for flag, value in (("--excursions", args.excursions), ("--redraws", args.redraws),
                         ("--runs-per-route", args.runs_per_route != 1),
+                        ("--routes-per-layout", args.routes_per_layout != 1),
                         ("--route-spread", args.route_spread), ("--sidesteps", args.sidesteps),
                         ("--looks", args.looks), ("--corner-weight", args.corner_weight),
                         ("--expert-speed", args.expert_speed is not None)):
@@ -272,6 +279,7 @@ def _record_mobile(args):
                              "--runs-per-route 2 or more")
         extra = {"excursion_rate": args.excursions, "redraw_rate": args.redraws,
                  "runs_per_route": args.runs_per_route, "route_spread": args.route_spread,
+                 "routes_per_layout": args.routes_per_layout,
                  "sidestep_share": args.sidesteps, "expert_speed": args.expert_speed,
                  "look_share": args.looks, "corner_weight": args.corner_weight}
     path = record_dataset(args.embodiment, args.task, args.episodes, args.out,

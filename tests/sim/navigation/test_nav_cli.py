@@ -139,6 +139,32 @@ def test_cli_records_runs_per_route_that_pass_the_same_places(tmp_path, capsys):
         assert "--runs-per-route" in capsys.readouterr().err
 
 
+def test_cli_records_routes_per_layout_that_share_a_building(tmp_path, capsys):
+    args = ["sim", "record", "--embodiment", "locobot", "--task", "indoor", "--image-size", "16"]
+    assert main([*args, "--episodes", "1", "--out", str(tmp_path / "one")]) == 0
+    assert main([*args, "--episodes", "4", "--out", str(tmp_path / "two"),
+                 "--routes-per-layout", "2"]) == 0
+    info = json.loads((tmp_path / "two" / "sim_locobot_indoor" / "sim_info.json").read_text())
+    assert info["routes_per_layout"] == 2 and info["runs_per_route"] == 1
+    assert all(e["layout_seed"] == e["seed"] - e["seed"] % 2 for e in info["episodes"])
+    assert {e["seed"] for e in info["episodes"]} >= {0, 1}
+    reader, plain = (GnmReader(tmp_path / d / "sim_locobot_indoor") for d in ("two", "one"))
+    poses = {int(r.episode_id.split("_")[1]): reader.read(r).steps["position"]
+             for refs in reader.splits().values() for r in refs}
+    first = plain.read(plain.splits()["train"][0]).steps["position"]
+    np.testing.assert_array_equal(poses[0], first)  # a group's first run: an ordinary one
+    # run 1 drives layout 0 between places of its own
+    gaps = (np.linalg.norm(poses[1][0] - poses[0][0]), np.linalg.norm(poses[1][-1] - poses[0][-1]))
+    assert max(gaps) > 1.0, gaps
+    assert main([*args, "--episodes", "2", "--out", str(tmp_path / "bad"),
+                 "--routes-per-layout", "2", "--runs-per-route", "2"]) == 2
+    assert "routes_per_layout: groups seeds by layout" in capsys.readouterr().err
+    assert main(["sim", "record", "--embodiment", "widowx", "--task", "two_object_reach",
+                 "--episodes", "1", "--out", str(tmp_path / "bad"),
+                 "--routes-per-layout", "2"]) == 2
+    assert "--routes-per-layout" in capsys.readouterr().err
+
+
 def test_cli_record_map_and_expert(tmp_path, capsys):
     out = tmp_path / "hallway"
     assert main(["sim", "record-map", "--embodiment", "jackal", "--scene", "eval_hallway",

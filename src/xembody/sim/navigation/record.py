@@ -99,6 +99,7 @@ class NavRecordConfig:
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
+    routes_per_layout: int = 1  # consecutive seeds that share a layout, routes apart (layout_options)
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
     sidestep_share: float = 0.0  # the share of excursions that are sidesteps (see .expert)
     expert_speed: float | None = None  # m/s the expert cruises at; None: the robot's own
@@ -113,9 +114,13 @@ class NavRecordConfig:
                 raise ValueError(f"{name}: must be >= 0 per second, got {getattr(self, name)}")
         if self.redraw_rate and not self.randomize:
             raise ValueError("redraw_rate: needs randomize (it redraws the randomization)")
-        if not (isinstance(self.runs_per_route, int) and self.runs_per_route >= 1):
-            raise ValueError(f"runs_per_route: must be an integer >= 1, got "
-                             f"{self.runs_per_route!r}")
+        for name in ("runs_per_route", "routes_per_layout"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
+        if self.runs_per_route > 1 and self.routes_per_layout > 1:
+            raise ValueError("routes_per_layout: groups seeds by layout as runs_per_route does "
+                             "by route; use one of them")
         check_excursion_shares(self.sidestep_share, self.look_share)
         if not self.corner_weight >= 0:
             raise ValueError(f"corner_weight: must be >= 0, got {self.corner_weight}")
@@ -140,7 +145,8 @@ class NavRecordConfig:
 
     def record(self, env, seed: int) -> dict:
         return record_trajectory(env, seed, excursion_rate=self.excursion_rate,
-                                 options=route_options(env, seed, self.runs_per_route),
+                                 options=route_options(env, seed, self.runs_per_route)
+                                 or layout_options(seed, self.routes_per_layout),
                                  path_offset=route_offset(seed, self.runs_per_route,
                                                           self.route_spread),
                                  sidestep_share=self.sidestep_share,
@@ -173,6 +179,17 @@ def route_options(env, seed: int, runs_per_route: int) -> dict:
             break
     noisy[2] = math.remainder(noisy[2], 2 * math.pi)
     return {"layout_seed": first, "start": noisy, "goal": goal.copy()}
+
+
+def layout_options(seed: int, routes_per_layout: int) -> dict:
+    """The reset options of episode ``seed`` when groups of ``routes_per_layout`` consecutive
+    seeds share the layout of the group's first seed, each run with a route of its own (start
+    and goal drawn from its seed): one building's corridors driven between other places, in
+    other directions, so that the same view leads on to more than one label and only the goal
+    image says which. ``{}`` when ``routes_per_layout`` is 1."""
+    if routes_per_layout == 1:
+        return {}
+    return {"layout_seed": seed - seed % routes_per_layout}
 
 
 def route_offset(seed: int, runs_per_route: int, spread: float) -> float:
@@ -244,6 +261,7 @@ def _summary(config: NavRecordConfig, metas: list[dict], steps: list[float], see
             "image_size": list(config.image_size), "randomize": config.randomize,
             "excursion_rate": config.excursion_rate, "redraw_rate": config.redraw_rate,
             "runs_per_route": config.runs_per_route, "route_spread": config.route_spread,
+            "routes_per_layout": config.routes_per_layout,
             "sidestep_share": config.sidestep_share, "look_share": config.look_share,
             "corner_weight": config.corner_weight,
             "expert_speed": config.expert_speed,
@@ -286,7 +304,7 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
-                       sidestep_share: float = 0.0, expert_speed: float | None = None,
+                       routes_per_layout: int = 1, sidestep_share: float = 0.0, expert_speed: float | None = None,
                        look_share: float = 0.0, corner_weight: float = 0.0,
                        keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
@@ -295,7 +313,8 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     data, ``sidestep_share`` of them sidesteps and ``look_share`` looks, ``corner_weight``
     drawing more of them where the path turns, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
     see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
-    layout's route, see :func:`route_options`; ``route_spread``: metres beside the route a
+    layout's route, see :func:`route_options`; ``routes_per_layout``: consecutive seeds that
+    share a layout, each with a route of its own, see :func:`layout_options`; ``route_spread``: metres beside the route a
     later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
     expert cruises at instead of the robot's own, e.g. one speed for every robot so that a
     4 Hz step is the same distance for each); returns the dataset folder.
@@ -309,8 +328,8 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
     if get_robot(embodiment).kind == "ackermann":
         raise ValueError("the car records driving data: use record_bdd100k_dataset")
     config = NavRecordConfig(embodiment, scene, tuple(image_size), randomize, excursion_rate,
-                             redraw_rate, runs_per_route, route_spread, sidestep_share,
-                             expert_speed, look_share, corner_weight)
+                             redraw_rate, runs_per_route, routes_per_layout, route_spread,
+                             sidestep_share, expert_speed, look_share, corner_weight)
     out_dir = Path(out_dir)
     name = dataset_name(embodiment, scene)
     stage = _stage(out_dir, name, overwrite)
