@@ -45,8 +45,8 @@ STUDY_FORMAT = 1
 # Training fields that say how a run is executed, not what it learns: left out of the
 # fingerprint, so that changing them (more threads, fewer checkpoints) retrains nothing
 EXECUTION_FIELDS = ("threads", "log_every", "ckpt_every", "keep_checkpoints", "wandb_project",
-                    "keep_freed_memory", "data.num_workers", "data.prefetch_factor", "data.frame_cache",
-                    "data.frame_cache_max_gb")
+                    "keep_freed_memory", "data.num_workers", "data.prefetch_factor",
+                    "data.frame_cache", "data.frame_cache_max_gb")
 
 MIN_STEPS, MIN_EPISODES, MIN_EVAL_EPISODES = 10, 4, 2
 

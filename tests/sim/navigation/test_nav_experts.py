@@ -8,6 +8,7 @@ import pytest
 from xembody.sim.expert_eval import mobile_expert_success as expert_success
 from xembody.sim.gallery import navigation_pairs
 from xembody.sim.navigation.env import NavigationEnv
+from xembody.sim.navigation.expert import PathFollower
 from xembody.sim.navigation.robots import get_robot
 
 QUICK = [("locobot", "indoor"), ("jackal", "sidewalk"), ("go1", "offroad"), ("jackal", "trail"),
@@ -168,10 +169,10 @@ def test_corner_weight_starts_excursions_where_the_path_turns():
         # an L: 4 m east, then 4 m north, points 5 cm apart
         leg = np.linspace(0.0, 4.0, 81)
         path = np.concatenate([np.c_[leg, 0 * leg], np.c_[4 + 0 * leg[1:], leg[1:]]])
-        weights = type(plain)(env, path, np.random.default_rng(0), corner_weight=4.0,
-                              excursion_rate=0.2)._start_weight
-        straight = type(plain)(env, path[:81], np.random.default_rng(0), corner_weight=4.0,
+        weights = PathFollower(env, path, np.random.default_rng(0), corner_weight=4.0,
                                excursion_rate=0.2)._start_weight
+        straight = PathFollower(env, path[:81], np.random.default_rng(0), corner_weight=4.0,
+                                excursion_rate=0.2)._start_weight
         assert plain._start_weight is None  # the default draws as before
         assert np.allclose(straight, 1.0)
         assert weights.mean() == pytest.approx(1.0)  # as many excursions per run

@@ -39,6 +39,7 @@ import numpy as np
 from xembody.sim.engine.geometry import wrap_angle
 
 LATERAL_ACCEL_CAR = 2.5  # m/s^2
+CORNER_AHEAD_S = 1.0  # corner_weight's bend: the heading change over this much driving
 
 
 def check_excursion_shares(sidestep_share: float, look_share: float) -> None:
@@ -154,14 +155,14 @@ class PathFollower:
     def _corner_weights(self, weight: float) -> np.ndarray:
         """Per path point, ``(1 + weight * bend / mean bend) / (1 + weight)`` (mean 1 over the
         points); ``bend``: the absolute change of the path's heading from the point to the one
-        a second of driving on. A straight path gives 1 everywhere."""
+        :data:`CORNER_AHEAD_S` of driving on. A straight path gives 1 everywhere."""
         n = len(self.path)
         if n < 2:
             return np.ones(n)
         step = np.diff(self.path, axis=0)
         heading = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
         heading = np.append(heading, heading[-1])  # the last point keeps its segment's
-        ahead = np.minimum(np.searchsorted(self.s, self.s + self.speed * 1.0), n - 1)
+        ahead = np.minimum(np.searchsorted(self.s, self.s + self.speed * CORNER_AHEAD_S), n - 1)
         bend = np.abs(heading[ahead] - heading)
         mean = float(bend.mean())
         if mean <= 1e-9:

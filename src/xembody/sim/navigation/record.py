@@ -99,7 +99,7 @@ class NavRecordConfig:
     excursion_rate: float = 0.0  # the expert's excursions per second (see .expert)
     redraw_rate: float = 0.0  # lights and camera jitter drawn anew per second (see .env)
     runs_per_route: int = 1  # consecutive seeds that drive one layout's route (route_options)
-    routes_per_layout: int = 1  # consecutive seeds that share a layout, routes apart (layout_options)
+    routes_per_layout: int = 1  # consecutive seeds on one layout, own routes (layout_options)
     route_spread: float = 0.0  # m: a later run of a route drives up to this far beside it
     sidestep_share: float = 0.0  # the share of excursions that are sidesteps (see .expert)
     expert_speed: float | None = None  # m/s the expert cruises at; None: the robot's own
@@ -304,18 +304,20 @@ def record_gnm_dataset(embodiment: str, scene: str, episodes: int, out_dir: str 
                        image_size: tuple[int, int] = (96, 96), randomize: bool = True,
                        excursion_rate: float = 0.0, redraw_rate: float = 0.0,
                        runs_per_route: int = 1, route_spread: float = 0.0,
-                       routes_per_layout: int = 1, sidestep_share: float = 0.0, expert_speed: float | None = None,
+                       routes_per_layout: int = 1, sidestep_share: float = 0.0,
+                       expert_speed: float | None = None,
                        look_share: float = 0.0, corner_weight: float = 0.0,
                        keep_failures: bool = False, overwrite: bool = False,
                        progress: bool = True) -> Path:
     """Record ``episodes`` trajectories into ``out_dir/sim_<embodiment>_<scene>`` (GNM layout,
     module docstring; ``excursion_rate``: the expert's excursions per second, for recovery
     data, ``sidestep_share`` of them sidesteps and ``look_share`` looks, ``corner_weight``
-    drawing more of them where the path turns, see :mod:`.expert`; ``redraw_rate``: lights and camera jitter drawn anew per second,
-    see :class:`~.env.NavigationEnv`; ``runs_per_route``: consecutive seeds that drive one
-    layout's route, see :func:`route_options`; ``routes_per_layout``: consecutive seeds that
-    share a layout, each with a route of its own, see :func:`layout_options`; ``route_spread``: metres beside the route a
-    later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
+    drawing more of them where the path turns, see :mod:`.expert`; ``redraw_rate``: lights
+    and camera jitter drawn anew per second, see :class:`~.env.NavigationEnv`;
+    ``runs_per_route``: consecutive seeds that drive one layout's route, see
+    :func:`route_options`; ``routes_per_layout``: consecutive seeds that share a layout, each
+    with a route of its own, see :func:`layout_options`; ``route_spread``: metres beside the
+    route a later run of it drives at most, see :func:`route_offset`; ``expert_speed``: m/s the
     expert cruises at instead of the robot's own, e.g. one speed for every robot so that a
     4 Hz step is the same distance for each); returns the dataset folder.
 
